@@ -317,6 +317,18 @@ pub fn run(
         )?,
     };
     let watch = transport.watch_liveliness(&topic::all_liveliness(fleet))?;
+    // Advertise what the coordinator publishes later, so agents are connected to a
+    // topic before its first message (a field update after the first report).
+    let mut later = vec![
+        topic::field_update(fleet),
+        topic::coverage(fleet),
+        topic::clock(fleet),
+        topic::planning(fleet, sender::COORDINATOR)?,
+    ];
+    later.extend((0..scenario.fleet().count).map(|u| topic::plan(fleet, u as UavId)));
+    for t in &later {
+        transport.advertise(t)?;
+    }
     let mut out = Outbox::new(
         transport.clone(),
         protocol::msg::Stamper::new(fleet, sender::COORDINATOR)?,
@@ -453,6 +465,7 @@ pub fn run(
     let mut covered = vec![false; input.grid.len()];
     let mut covered_by: BTreeMap<UavId, u64> = BTreeMap::new();
     let mut pending_reports: Vec<(MessageRef, protocol::msg::ObstacleReport)> = Vec::new();
+    let mut tick_covered: BTreeMap<UavId, Vec<Cell>> = BTreeMap::new();
     let mut global_replans = 0u64;
     let max_sim_s = scenario.mission().max_sim_s;
     let collision_distance_m = 0.5 * scenario.fleet().safety_margin_m.max(input.grid.cell_size());
@@ -559,13 +572,7 @@ pub fn run(
                         && let Some(a) = agents.get_mut(&t.uav)
                     {
                         a.last_report_seq = step.last_report_seq.or(a.last_report_seq);
-                        for c in cells_of(&t.covered, &input.grid) {
-                            let i = input.grid.index(c);
-                            if !covered[i] {
-                                covered[i] = true;
-                                *covered_by.entry(t.uav).or_default() += 1;
-                            }
-                        }
+                        tick_covered.insert(t.uav, cells_of(&t.covered, &input.grid));
                         if t.state == FlightState::Done {
                             a.done_ticks += 1;
                         } else {
@@ -589,6 +596,18 @@ pub fn run(
             }
         }
         sim_s = t0 + cfg.step_s;
+        // Credit covered cells and merge reports in UAV order, not arrival order, so
+        // the report's figures do not depend on scheduling.
+        for (uav, cells) in std::mem::take(&mut tick_covered) {
+            for c in cells {
+                let i = input.grid.index(c);
+                if !covered[i] {
+                    covered[i] = true;
+                    *covered_by.entry(uav).or_default() += 1;
+                }
+            }
+        }
+        pending_reports.sort_by_key(|(r, rep)| (rep.reporter, r.seq));
 
         // Separation between airborne UAVs at this instant (a UAV whose route is
         // complete has landed where it ended; it takes off again with a new plan).

@@ -145,8 +145,9 @@ pub enum AgentInput {
     Sensed(SensorReading),
     /// Another UAV's obstacle report.
     Report(ObstacleReport),
-    /// Another UAV's position.
-    Peer(PeerState),
+    /// Other UAVs' positions, all those of one tick together: the moving-obstacle
+    /// layer is rebuilt and the route checked once for the lot, not once per peer.
+    Peers(Vec<PeerState>),
     /// The coordinator's known map changed (`true` = now an obstacle).
     KnownMap(Vec<(Cell, bool)>),
     /// Cells a known scheduled change (a crop growing past the flight floor, an
@@ -598,21 +599,19 @@ impl Agent {
                 }
                 self.apply_static(&changes, &mut out);
             }
-            AgentInput::Peer(peer) if peer.landed => {
-                if self
-                    .tracked
-                    .remove(&ObstacleSource::Uav(peer.uav))
-                    .is_some()
-                {
-                    self.refresh_moving();
-                }
-            }
-            AgentInput::Peer(peer) => {
-                if peer.uav != self.config.uav {
+            AgentInput::Peers(peers) => {
+                let mut changed = false;
+                let mut airborne = false;
+                for peer in peers.into_iter().filter(|p| p.uav != self.config.uav) {
+                    let key = ObstacleSource::Uav(peer.uav);
+                    if peer.landed {
+                        changed |= self.tracked.remove(&key).is_some();
+                        continue;
+                    }
                     self.tracked.insert(
-                        ObstacleSource::Uav(peer.uav),
+                        key.clone(),
                         TrackedObstacle {
-                            source: ObstacleSource::Uav(peer.uav),
+                            source: key,
                             observed_s: peer.time_s,
                             position: peer.position,
                             velocity: peer.velocity,
@@ -620,7 +619,13 @@ impl Agent {
                             radius_m: self.config.idstar.separation.separation_radius_m,
                         },
                     );
+                    changed = true;
+                    airborne = true;
+                }
+                if changed {
                     self.refresh_moving();
+                }
+                if airborne {
                     self.check_moving(&mut out);
                 }
             }

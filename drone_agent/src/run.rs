@@ -19,7 +19,7 @@ use protocol::msg::{
 };
 use protocol::topic::{self, FleetId, sender};
 use protocol::transport::{LivelinessEvent, Outbox, Subscription, Transport};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -297,6 +297,16 @@ pub fn run(
             ],
         )?,
     };
+    // Advertise what this agent will publish mid-flight, so peers are connected to
+    // its first obstacle report before it is sent.
+    for t in [
+        topic::obstacles(fleet, me),
+        topic::report_applied(fleet, me),
+        topic::telemetry(fleet, me),
+        topic::planning(fleet, &name)?,
+    ] {
+        transport.advertise(&t)?;
+    }
     let coordinator_key = topic::liveliness(fleet, sender::COORDINATOR)?;
     let watch = transport.watch_liveliness(&coordinator_key.as_pattern())?;
     let _token = transport.declare_token(&topic::liveliness(fleet, &name)?)?;
@@ -354,6 +364,8 @@ pub fn run(
     let mut last_report_seq: Option<u64> = None;
     let mut reports_sent = 0u64;
     let mut applied_reports: BTreeMap<UavId, u64> = BTreeMap::new();
+    let mut early = EarlyReports::default();
+    let mut fleet_agents: Vec<UavId> = Vec::new();
     let mut next_tick = 1u64;
     let mut sim_s = 0.0f64;
     let mut pace: Option<(Instant, f64)> = None;
@@ -439,6 +451,15 @@ pub fn run(
 
         let Some((t0, factor, step)) = inbox.clocks.get(&next_tick).cloned() else {
             inputs.pump(me, &mut inbox, Duration::from_millis(50))?;
+            early.apply(
+                &mut agent,
+                &mut inbox,
+                &mut applied_reports,
+                &fleet_agents,
+                &mut out,
+                &names,
+                (gw, gh),
+            )?;
             continue;
         };
         // Wait until the barrier is complete.
@@ -457,6 +478,15 @@ pub fn run(
                 return Err(RunError::Stopped);
             }
             inputs.pump(me, &mut inbox, Duration::from_millis(20))?;
+            early.apply(
+                &mut agent,
+                &mut inbox,
+                &mut applied_reports,
+                &fleet_agents,
+                &mut out,
+                &names,
+                (gw, gh),
+            )?;
         }
         let waited_s = since.elapsed().as_secs_f64();
         if waited_s > 0.01 {
@@ -464,8 +494,20 @@ pub fn run(
         }
         inbox.clocks.remove(&next_tick);
 
-        // Apply in a fixed order: plan, field updates, reports by reporter then
-        // sequence, peers by id.
+        // Apply in a fixed order: reports by reporter then sequence (most of them
+        // already applied while waiting, see `EarlyReports`), plan, field updates,
+        // peers.
+        let due = barrier_reports(me, &mut inbox, &step, &applied_reports);
+        early.commit(
+            &mut agent,
+            &mut applied_reports,
+            due,
+            &mut out,
+            t0,
+            &names,
+            (gw, gh),
+        )?;
+        fleet_agents.clone_from(&step.barrier.agents);
         if let Some(p) = inbox.plan.take()
             && p.plan_version > inbox.plan_version_applied
         {
@@ -510,87 +552,36 @@ pub fn run(
                 inbox.field_version_applied = v;
             }
         }
-        for (reporter, upto) in step.barrier.reports.clone() {
-            if reporter == me {
-                continue;
-            }
-            let from = applied_reports.get(&reporter).map_or(0, |s| s + 1);
-            if from > upto {
-                continue;
-            }
-            let due: Vec<Envelope> = inbox
-                .reports
-                .get_mut(&reporter)
-                .map(|m| {
-                    let keys: Vec<u64> = m.range(from..=upto).map(|(k, _)| *k).collect();
-                    keys.into_iter().filter_map(|k| m.remove(&k)).collect()
-                })
-                .unwrap_or_default();
-            for env in due {
-                let Body::ObstacleReport(r) = &env.body else {
-                    continue;
-                };
-                let report = ObstacleReport {
-                    reporter: r.reporter,
-                    sensed_s: r.sensed_sim_s,
-                    added: if matches!(r.motion, ObstacleMotion::Static) {
-                        cells_of(&r.added, gw, gh)
-                    } else {
-                        Vec::new()
-                    },
-                    cleared: cells_of(&r.cleared, gw, gh),
-                    moving: match r.motion {
-                        ObstacleMotion::Static => Vec::new(),
-                        ObstacleMotion::Moving {
-                            velocity,
-                            position,
-                            track,
-                        } => vec![MovingSighting {
-                            name: equipment_name(&names, track),
-                            position: pt(position),
-                            velocity: Vector::new(velocity[0], velocity[1]),
-                            cells: cells_of(&r.added, gw, gh),
-                        }],
-                    },
-                };
-                let outs = agent.handle(AgentInput::Report(report));
-                let mut e = Emitted::default();
-                emit(&mut out, &mut agent, &outs, t0, &mut e, &names)?;
-                out.send(
-                    t0,
-                    ReportApplied {
-                        uav: me,
-                        report: MessageRef::to(&env.header),
-                        via_field_version: None,
-                        replanned: e.replanned,
-                    },
-                )?;
-                applied_reports.insert(reporter, env.header.seq);
-            }
-        }
         if step.tick > 1 {
-            for u in step.barrier.agents.iter().filter(|u| **u != me) {
-                if let Some(t) = inbox
-                    .peers
-                    .get_mut(u)
-                    .and_then(|m| m.remove(&(step.tick - 1)))
-                {
-                    let outs = agent.handle(AgentInput::Peer(PeerState {
-                        uav: t.uav,
-                        time_s: t0,
-                        position: pt(t.position),
-                        velocity: Vector::new(t.velocity[0], t.velocity[1]),
-                        landed: t.state == FlightState::Done,
-                    }));
-                    emit(
-                        &mut out,
-                        &mut agent,
-                        &outs,
-                        t0,
-                        &mut Emitted::default(),
-                        &names,
-                    )?;
-                }
+            let peers: Vec<PeerState> = step
+                .barrier
+                .agents
+                .iter()
+                .filter(|u| **u != me)
+                .filter_map(|u| {
+                    inbox
+                        .peers
+                        .get_mut(u)
+                        .and_then(|m| m.remove(&(step.tick - 1)))
+                })
+                .map(|t| PeerState {
+                    uav: t.uav,
+                    time_s: t0,
+                    position: pt(t.position),
+                    velocity: Vector::new(t.velocity[0], t.velocity[1]),
+                    landed: t.state == FlightState::Done,
+                })
+                .collect();
+            if !peers.is_empty() {
+                let outs = agent.handle(AgentInput::Peers(peers));
+                emit(
+                    &mut out,
+                    &mut agent,
+                    &outs,
+                    t0,
+                    &mut Emitted::default(),
+                    &names,
+                )?;
             }
             for m in inbox.peers.values_mut() {
                 m.retain(|k, _| *k >= step.tick);
@@ -656,6 +647,7 @@ pub fn run(
             );
         }
         sim_s = t0 + step.step_s;
+        early.flown(step.tick, t0, sim_s, dt);
         let done = StepDone {
             tick: step.tick,
             last_report_seq,
@@ -671,6 +663,285 @@ pub fn run(
         out.send(sim_s, t)?;
         ticks += 1;
         next_tick += 1;
+    }
+}
+
+/// The reports a barrier names that are not applied yet, in barrier order.
+fn barrier_reports(
+    me: UavId,
+    inbox: &mut Inbox,
+    step: &Step,
+    applied: &BTreeMap<UavId, u64>,
+) -> Vec<Envelope> {
+    let mut due = Vec::new();
+    for (reporter, upto) in &step.barrier.reports {
+        if *reporter == me {
+            continue;
+        }
+        let from = applied.get(reporter).map_or(0, |s| s + 1);
+        if from > *upto {
+            continue;
+        }
+        if let Some(m) = inbox.reports.get_mut(reporter) {
+            let keys: Vec<u64> = m.range(from..=*upto).map(|(k, _)| *k).collect();
+            due.extend(keys.into_iter().filter_map(|k| m.remove(&k)));
+        }
+    }
+    due
+}
+
+/// The barrier's order of a report: reporter id, then its sequence number.
+fn report_key(env: &Envelope) -> (UavId, u64) {
+    match &env.body {
+        Body::ObstacleReport(r) => (r.reporter, env.header.seq),
+        _ => (UavId::MAX, env.header.seq),
+    }
+}
+
+/// A report from the bus as the agent's input (cells outside the grid dropped).
+fn report_input(env: &Envelope, names: &[String], (gw, gh): (u32, u32)) -> Option<ObstacleReport> {
+    let Body::ObstacleReport(r) = &env.body else {
+        return None;
+    };
+    Some(ObstacleReport {
+        reporter: r.reporter,
+        sensed_s: r.sensed_sim_s,
+        added: if matches!(r.motion, ObstacleMotion::Static) {
+            cells_of(&r.added, gw, gh)
+        } else {
+            Vec::new()
+        },
+        cleared: cells_of(&r.cleared, gw, gh),
+        moving: match r.motion {
+            ObstacleMotion::Static => Vec::new(),
+            ObstacleMotion::Moving {
+                velocity,
+                position,
+                track,
+            } => vec![MovingSighting {
+                name: equipment_name(names, track),
+                position: pt(position),
+                velocity: Vector::new(velocity[0], velocity[1]),
+                cells: cells_of(&r.added, gw, gh),
+            }],
+        },
+    })
+}
+
+/// Peers' obstacle reports of the tick just flown, applied while the agent waits for
+/// the next tick rather than at its barrier: a report reaches this agent's map and
+/// plan within the bus latency, not a tick later, and the outcome does not change.
+///
+/// The outcome stays a function of the inputs because reports are applied in the
+/// barrier's order (reporter id, then sequence). A report that a not yet received one
+/// could still precede (a lower-id peer has not finished the tick) is applied after a
+/// snapshot of the agent, with its outputs held back; if a report that sorts earlier
+/// then turns up, the barrier restores the snapshot and applies everything in order.
+#[derive(Default)]
+struct EarlyReports {
+    /// The tick flown last (0 before the first).
+    tick: u64,
+    /// Its start and end, simulated seconds.
+    span: (f64, f64),
+    /// Its flight sub-step, seconds.
+    dt: f64,
+    /// The agent and its applied sequence numbers before the first application that
+    /// may have to be undone.
+    snapshot: Option<(Box<Agent>, BTreeMap<UavId, u64>)>,
+    /// Reports applied since the snapshot.
+    since_snapshot: Vec<Envelope>,
+    /// Outputs held back since the snapshot.
+    held: Vec<AgentOutput>,
+    /// The greatest report key applied early this tick.
+    last_key: Option<(UavId, u64)>,
+    /// A report was applied after one that sorts later.
+    out_of_order: bool,
+    /// Reports acknowledged with `ReportApplied` this tick.
+    acked: BTreeSet<(UavId, u64)>,
+}
+
+impl EarlyReports {
+    /// The agent has flown `tick`, from `t0` to `t1` in sub-steps of `dt`.
+    fn flown(&mut self, tick: u64, t0: f64, t1: f64, dt: f64) {
+        self.tick = tick;
+        self.span = (t0, t1);
+        self.dt = dt;
+    }
+
+    /// Whether a report of `reporter` could still be preceded in barrier order by one
+    /// this agent has not received: some lower-id peer has not sent its telemetry for
+    /// the tick, or not every report that telemetry names has arrived.
+    fn may_be_preceded(&self, me: UavId, reporter: UavId, inbox: &Inbox, agents: &[UavId]) -> bool {
+        agents.iter().any(|&u| {
+            if u >= reporter || u == me {
+                return false;
+            }
+            let Some(t) = inbox.peers.get(&u).and_then(|m| m.get(&self.tick)) else {
+                return true;
+            };
+            let named = t.step.as_ref().and_then(|s| s.last_report_seq);
+            named.is_some_and(|n| inbox.report_seen.get(&u).is_none_or(|s| *s < n))
+        })
+    }
+
+    /// Applies, in barrier order, every report received from the tick just flown.
+    #[allow(clippy::too_many_arguments)]
+    fn apply(
+        &mut self,
+        agent: &mut Agent,
+        inbox: &mut Inbox,
+        applied: &mut BTreeMap<UavId, u64>,
+        agents: &[UavId],
+        out: &mut Outbox,
+        names: &[String],
+        grid: (u32, u32),
+    ) -> Result<(), RunError> {
+        if self.tick == 0 {
+            return Ok(());
+        }
+        let me = agent.config().uav;
+        let eps = 0.25 * self.dt;
+        let (t0, t1) = self.span;
+        let mut candidates: Vec<(UavId, u64)> = Vec::new();
+        for (r, m) in &inbox.reports {
+            let from = applied.get(r).map_or(0, |s| s + 1);
+            for (seq, env) in m.range(from..) {
+                if let Body::ObstacleReport(rep) = &env.body
+                    && rep.sensed_sim_s > t0 + eps
+                    && rep.sensed_sim_s <= t1 + eps
+                {
+                    candidates.push((*r, *seq));
+                }
+            }
+        }
+        for key in candidates {
+            let (r, seq) = key;
+            let Some(env) = inbox.reports.get_mut(&r).and_then(|m| m.remove(&seq)) else {
+                continue;
+            };
+            let Some(report) = report_input(&env, names, grid) else {
+                continue;
+            };
+            if self.last_key.is_some_and(|k| key < k) {
+                self.out_of_order = true;
+                if self.snapshot.is_none() {
+                    tracing::warn!(
+                        uav = me,
+                        ?key,
+                        "obstacle report applied out of barrier order"
+                    );
+                }
+            }
+            if self.snapshot.is_none()
+                && !self.out_of_order
+                && self.may_be_preceded(me, r, inbox, agents)
+            {
+                self.snapshot = Some((Box::new(agent.clone()), applied.clone()));
+            }
+            let began = Instant::now();
+            let outs = agent.handle(AgentInput::Report(report));
+            let replanned = outs.iter().any(|o| matches!(o, AgentOutput::Replanned(_)));
+            tracing::debug!(
+                uav = me,
+                reporter = r,
+                seq,
+                replanned,
+                apply_ms = began.elapsed().as_secs_f64() * 1e3,
+                "applied a report while waiting"
+            );
+            if self.snapshot.is_some() {
+                self.held.extend(outs);
+                self.since_snapshot.push(env.clone());
+            } else {
+                emit(out, agent, &outs, t1, &mut Emitted::default(), names)?;
+            }
+            out.send(
+                t1,
+                ReportApplied {
+                    uav: me,
+                    report: MessageRef::to(&env.header),
+                    via_field_version: None,
+                    replanned,
+                },
+            )?;
+            self.acked.insert(key);
+            applied.insert(r, seq);
+            self.last_key = Some(self.last_key.map_or(key, |k| k.max(key)));
+        }
+        Ok(())
+    }
+
+    /// At the barrier: keeps what was applied early when it was in barrier order (or
+    /// restores the snapshot and re-applies it all in order), then applies `due`, the
+    /// barrier's reports not applied yet. Starts the next tick afresh.
+    #[allow(clippy::too_many_arguments)]
+    fn commit(
+        &mut self,
+        agent: &mut Agent,
+        applied: &mut BTreeMap<UavId, u64>,
+        mut due: Vec<Envelope>,
+        out: &mut Outbox,
+        t0: f64,
+        names: &[String],
+        grid: (u32, u32),
+    ) -> Result<(), RunError> {
+        let me = agent.config().uav;
+        let late = |e: &Envelope| self.last_key.is_some_and(|k| report_key(e) < k);
+        let rollback = self.out_of_order || due.iter().any(late);
+        match self.snapshot.take() {
+            Some((saved, saved_applied)) if rollback => {
+                tracing::debug!(
+                    uav = me,
+                    t = t0,
+                    "reports arrived out of order; re-applied in order"
+                );
+                *agent = *saved;
+                *applied = saved_applied;
+                self.held.clear();
+                due.append(&mut self.since_snapshot);
+            }
+            _ => {
+                if rollback {
+                    tracing::warn!(
+                        uav = me,
+                        t = t0,
+                        "obstacle reports applied out of barrier order"
+                    );
+                }
+                let held = std::mem::take(&mut self.held);
+                emit(out, agent, &held, t0, &mut Emitted::default(), names)?;
+            }
+        }
+        due.sort_by_key(report_key);
+        for env in due {
+            let key = report_key(&env);
+            let Some(report) = report_input(&env, names, grid) else {
+                continue;
+            };
+            let outs = agent.handle(AgentInput::Report(report));
+            let mut e = Emitted::default();
+            emit(out, agent, &outs, t0, &mut e, names)?;
+            if !self.acked.contains(&key) {
+                out.send(
+                    t0,
+                    ReportApplied {
+                        uav: me,
+                        report: MessageRef::to(&env.header),
+                        via_field_version: None,
+                        replanned: e.replanned,
+                    },
+                )?;
+            }
+            let seq = applied.entry(key.0).or_insert(key.1);
+            *seq = (*seq).max(key.1);
+        }
+        *self = Self {
+            tick: self.tick,
+            span: self.span,
+            dt: self.dt,
+            ..Self::default()
+        };
+        Ok(())
     }
 }
 

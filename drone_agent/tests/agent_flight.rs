@@ -328,8 +328,8 @@ fn two_uavs_crossing_keep_their_separation() {
             landed: false,
         };
         let (pa, pb) = (peer(&a), peer(&b));
-        records.extend(a.handle(AgentInput::Peer(pb)));
-        records.extend(b.handle(AgentInput::Peer(pa)));
+        records.extend(a.handle(AgentInput::Peers(vec![pb])));
+        records.extend(b.handle(AgentInput::Peers(vec![pa])));
         records.extend(a.tick(dt, &world, t));
         records.extend(b.tick(dt, &world, t));
         closest = closest.min((a.uav().position - b.uav().position).norm());

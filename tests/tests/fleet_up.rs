@@ -1,6 +1,6 @@
 //! `agrifleet up` on the orchard, over zenoh and over iceoryx2: the report holds the
-//! targets, the MCAP reads back, and the hidden obstacle was reported by one agent and
-//! applied by the others.
+//! targets, the MCAP reads back, the hidden obstacle was reported by one agent and
+//! applied by the others, and both buses fly the same mission to the bit.
 
 use agrifleet_tests::{assert_mission_targets, read_report, run, scratch};
 use protocol::log::LogReader;
@@ -8,7 +8,11 @@ use protocol::msg::{Body, MessageRef, ObstacleMotion};
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
 
-fn fly_orchard(transport: &str) {
+/// Every UAV's telemetry per tick as bits: position, heading, distance flown.
+type Tracks = BTreeMap<(u32, u64), [u64; 4]>;
+
+/// Flies the orchard over `transport`, checks the run, returns the flown tracks.
+fn fly_orchard(transport: &str) -> Tracks {
     let dir = scratch(&format!("up-{transport}"));
     let out = run(
         dir.path(),
@@ -84,14 +88,41 @@ fn fly_orchard(transport: &str) {
         by, others,
         "the first report of the hidden obstacle ({first:?} by uav-{reporter}) was applied by {by:?}"
     );
+
+    let mut tracks = Tracks::new();
+    for m in &messages {
+        if let Body::Telemetry(t) = &m.envelope.body
+            && let Some(step) = &t.step
+            && !step.last
+        {
+            tracks.insert(
+                (t.uav, step.tick),
+                [
+                    t.position[0].to_bits(),
+                    t.position[1].to_bits(),
+                    t.heading_rad.to_bits(),
+                    t.distance_m.to_bits(),
+                ],
+            );
+        }
+    }
+    tracks
 }
 
+/// The lock-step clock makes the flight a function of the scenario alone: two buses
+/// with different timing (and whatever else runs on the machine) fly it identically.
 #[test]
-fn orchard_over_zenoh() {
-    fly_orchard("zenoh");
-}
-
-#[test]
-fn orchard_over_iceoryx2() {
-    fly_orchard("iceoryx2");
+fn orchard_over_zenoh_and_iceoryx2_flies_the_same_mission() {
+    let zenoh = fly_orchard("zenoh");
+    let iceoryx2 = fly_orchard("iceoryx2");
+    assert!(zenoh.len() > 100, "{} telemetry samples", zenoh.len());
+    let first_difference = zenoh
+        .iter()
+        .find(|(k, v)| iceoryx2.get(*k) != Some(*v))
+        .map(|(k, _)| *k);
+    assert_eq!(
+        first_difference, None,
+        "the flights differ from (uav, tick) {first_difference:?}"
+    );
+    assert_eq!(zenoh.len(), iceoryx2.len());
 }

@@ -129,6 +129,8 @@ pub struct EnhancedCost {
     h_per_m: f64,
     depth: Vec<f32>,
     per_m: Vec<f64>,
+    /// Scratch of [`EnhancedCost::set_cells`]: all zero between calls.
+    edge_marks: Vec<u8>,
 }
 
 impl EnhancedCost {
@@ -162,6 +164,7 @@ impl EnhancedCost {
             h_per_m: h_per_m.max(0.0) * (1.0 - 1e-12),
             depth: vec![0.0; n],
             per_m: vec![0.0; n],
+            edge_marks: Vec::new(),
         }
     }
 
@@ -257,12 +260,22 @@ impl EnhancedCost {
             return Vec::new();
         }
         let w = self.width as i64;
-        let mut edges: Vec<u64> = Vec::with_capacity(changed.len() * 24);
+        // Affected edges as one bit per move of their source vertex: neighbouring
+        // changed cells share most edges, so marking beats sorting 24 per cell.
+        let mut marks = std::mem::take(&mut self.edge_marks);
+        marks.resize(self.depth.len(), 0);
+        let mut sources: Vec<u32> = Vec::with_capacity(changed.len() * 4);
+        let mut mark = |v: usize, k: usize| {
+            if marks[v] == 0 {
+                sources.push(v as u32);
+            }
+            marks[v] |= 1 << k;
+        };
         for &(c, _) in &changed {
             for (k, &opposite) in OPPOSITE.iter().enumerate() {
                 if let Some(n) = self.neighbour(c, k) {
-                    edges.push((c as u64) << 3 | k as u64);
-                    edges.push((n as u64) << 3 | opposite as u64);
+                    mark(c, k);
+                    mark(n, opposite);
                 }
             }
             let (x, y) = ((c as i64) % w, (c as i64) / w);
@@ -279,13 +292,23 @@ impl EnhancedCost {
                         && ay < self.height as i64
                         && by < self.height as i64
                     {
-                        edges.push(((ay * w + ax) as u64) << 3 | k as u64);
+                        mark((ay * w + ax) as usize, k);
                     }
                 }
             }
         }
-        edges.sort_unstable();
-        edges.dedup();
+        sources.sort_unstable();
+        let mut edges: Vec<u64> = Vec::with_capacity(sources.len() * 3);
+        for &v in &sources {
+            let m = marks[v as usize];
+            marks[v as usize] = 0;
+            for k in 0..8 {
+                if m & (1 << k) != 0 {
+                    edges.push((v as u64) << 3 | k as u64);
+                }
+            }
+        }
+        self.edge_marks = marks;
         let old: Vec<f64> = edges
             .iter()
             .map(|&e| self.edge_cost((e >> 3) as usize, (e & 7) as usize))

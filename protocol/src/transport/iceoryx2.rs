@@ -969,6 +969,10 @@ impl Transport for IceoryxTransport {
         Ok(())
     }
 
+    fn advertise(&self, topic: &Topic) -> Result<()> {
+        self.inner.publisher(topic).map(|_| ())
+    }
+
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription> {
         let (tx, rx) = channel();
         let (ready_tx, ready_rx) = sync_channel::<Result<()>>(1);

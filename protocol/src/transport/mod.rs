@@ -295,6 +295,15 @@ pub trait Transport: Send + Sync {
     /// Subscribes to every topic matching `pattern`.
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription>;
 
+    /// Declares that this process will publish on `topic`, so subscribers can connect
+    /// before the first message rather than on it. A backend that discovers topics by
+    /// scanning (iceoryx2) would otherwise deliver a topic's first message only after
+    /// its subscribers' next scan; the others need nothing and ignore it.
+    fn advertise(&self, topic: &Topic) -> Result<()> {
+        let _ = topic;
+        Ok(())
+    }
+
     /// Declares a liveliness token with key `key` (see [`crate::topic::liveliness`]).
     fn declare_token(&self, key: &Topic) -> Result<LivelinessToken>;
 
@@ -340,6 +349,9 @@ impl<T: Transport + ?Sized> Transport for Arc<T> {
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription> {
         (**self).subscribe(pattern)
     }
+    fn advertise(&self, topic: &Topic) -> Result<()> {
+        (**self).advertise(topic)
+    }
     fn declare_token(&self, key: &Topic) -> Result<LivelinessToken> {
         (**self).declare_token(key)
     }
@@ -357,6 +369,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
     }
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription> {
         (**self).subscribe(pattern)
+    }
+    fn advertise(&self, topic: &Topic) -> Result<()> {
+        (**self).advertise(topic)
     }
     fn declare_token(&self, key: &Topic) -> Result<LivelinessToken> {
         (**self).declare_token(key)
