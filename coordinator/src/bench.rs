@@ -44,6 +44,20 @@ pub fn scale_input(seed: u64) -> FleetPlanInput {
     input
 }
 
+/// The open field of the coverage-ratio target: scenario 01's UAV, swath (6 m), turn
+/// limit and margins over 240 m x 120 m without an obstacle. Scenario 01 itself is too
+/// small for the target: on 60 m x 40 m with a shed and a tree, even an ideal
+/// lawnmower's turns and pass overlap weigh more than 5 % of the route.
+pub fn open_field_input() -> Result<FleetPlanInput, PlanError> {
+    let scenario = scenarios::find_shipped("01_single_uav_open_field")
+        .ok_or_else(|| PlanError::Scenario("01_single_uav_open_field is not shipped".into()))?
+        .load()
+        .map_err(|e| PlanError::Scenario(e.to_string()))?;
+    let mut input = FleetPlanInput::from_scenario(&scenario)?;
+    input.grid = field_model::Grid::new(240, 120, 1.0)?;
+    Ok(input)
+}
+
 /// Plan time at scale and the plan's figures, as a table row.
 pub fn scale_row(seed: u64, now: &dyn Fn() -> f64) -> Result<String, PlanError> {
     let input = scale_input(seed);
@@ -236,6 +250,8 @@ pub fn comparison_table(seeds: &[u64]) -> String {
 pub const TARGET_PLAN_S: f64 = 5.0;
 /// ... with regions at most this imbalanced.
 pub const TARGET_IMBALANCE: f64 = 1.02;
+/// Route length over the coverage lower bound on an open field (issue 4).
+pub const TARGET_OPEN_FIELD_RATIO: f64 = 1.05;
 
 /// One planning case of [`plan_bench`].
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -287,6 +303,8 @@ pub struct PlanBench {
     pub target_plan_s: f64,
     /// [`TARGET_IMBALANCE`].
     pub target_imbalance: f64,
+    /// [`TARGET_OPEN_FIELD_RATIO`].
+    pub target_open_field_ratio: f64,
 }
 
 fn bench_row(
@@ -360,7 +378,8 @@ fn bench_row(
 }
 
 /// Plans every shipped scenario (as `agrifleet plan` does: `from_scenario`, then
-/// `plan_fleet`) and the synthetic scale farm [`scale_input`]`(5)`, timing each with
+/// `plan_fleet`), the open field [`open_field_input`] and the synthetic scale farm
+/// [`scale_input`]`(5)`, timing each with
 /// `now` (seconds).
 pub fn plan_bench(now: &dyn Fn() -> f64) -> PlanBench {
     let mut rows = Vec::new();
@@ -374,6 +393,10 @@ pub fn plan_bench(now: &dyn Fn() -> f64) -> PlanBench {
         rows.push(bench_row(sh.name, input, build, now));
     }
     let t0 = now();
+    let input = open_field_input();
+    let build = now() - t0;
+    rows.push(bench_row("synthetic_open_field_240x120", input, build, now));
+    let t0 = now();
     let input = scale_input(5);
     let build = now() - t0;
     rows.push(bench_row("synthetic_1000x1000_16", Ok(input), build, now));
@@ -381,6 +404,7 @@ pub fn plan_bench(now: &dyn Fn() -> f64) -> PlanBench {
         rows,
         target_plan_s: TARGET_PLAN_S,
         target_imbalance: TARGET_IMBALANCE,
+        target_open_field_ratio: TARGET_OPEN_FIELD_RATIO,
     }
 }
 
@@ -418,8 +442,8 @@ impl PlanBench {
         }
         let _ = writeln!(
             out,
-            "\nTargets at 1000 x 1000 cells and 16 UAVs: plan <= {} s on a 2-core machine, imbalance <= {}, coverage 1. Point to point: length / lower bound is over the any-angle reference.",
-            self.target_plan_s, self.target_imbalance
+            "\nTargets: at 1000 x 1000 cells and 16 UAVs plan <= {} s on a 2-core machine; imbalance <= {}; coverage 1; length / lower bound <= {} on the open field. Point to point: length / lower bound is over the any-angle reference.",
+            self.target_plan_s, self.target_imbalance, self.target_open_field_ratio
         );
         out
     }
