@@ -90,10 +90,14 @@ pub struct IceoryxOptions {
     pub history: usize,
     /// Initial slice size in bytes; larger payloads grow the segment.
     pub initial_slice_len: usize,
-    /// Fallback re-scan period of pattern subscriptions.
+    /// Fallback re-scan period of pattern subscriptions (2 s by default). New
+    /// services are announced on the control event, so this only bounds how late a
+    /// missed announcement is made up for; each scan reads every service's files,
+    /// which at 200 ms took half the CPU of a 3-UAV fleet.
     pub discovery_interval: Duration,
     /// Poll period of liveliness watches: how soon a dead process is seen gone
-    /// (50 ms by default; each poll lists the nodes of the prefix).
+    /// (200 ms by default; each poll lists the nodes of the prefix, which at 50 ms
+    /// cost a fifth of a 3-UAV fleet's CPU).
     pub liveliness_poll: Duration,
     /// Longest a publisher waits for one full subscriber queue before it drops the
     /// sample for that subscriber.
@@ -110,8 +114,8 @@ impl Default for IceoryxOptions {
             subscriber_buffer: 16,
             history: 8,
             initial_slice_len: 4096,
-            discovery_interval: Duration::from_millis(200),
-            liveliness_poll: Duration::from_millis(50),
+            discovery_interval: Duration::from_secs(2),
+            liveliness_poll: Duration::from_millis(200),
             block_timeout: Duration::from_secs(10),
         }
     }
