@@ -1083,3 +1083,174 @@ fn hostname() -> String {
         .map(|s| s.trim().to_string())
         .unwrap_or_else(|_| "unknown".into())
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use field_model::Grid;
+    use protocol::transport::inproc::InProcessHub;
+
+    /// An agent flying east along y = 30.5 over an open 200 x 60 field.
+    fn flying_agent() -> Agent {
+        let config = AgentConfig::new(0, 1.0, std::f64::consts::FRAC_PI_6, 1.5);
+        let grid = Grid::new(200, 60, 1.0).unwrap();
+        let mut agent = Agent::new(config, grid, Point::new(5.5, 30.5), 0.0).unwrap();
+        agent.handle(AgentInput::Plan(RoutePlan {
+            plan_version: 1,
+            route: vec![Point::new(5.5, 30.5), Point::new(195.5, 30.5)],
+            critical_nodes: vec![],
+        }));
+        assert_eq!(agent.state(), AgentState::Flying);
+        agent
+    }
+
+    /// A static report by `reporter` of a block across the route at `x0`.
+    fn report(fleet: &FleetId, reporter: UavId, x0: u32) -> Envelope {
+        let mut stamper = protocol::msg::Stamper::new(fleet, &sender::uav(reporter)).unwrap();
+        let cells = (x0..x0 + 4).flat_map(|x| (28..33).map(move |y| [x, y]));
+        stamper.stamp_at(
+            0.25,
+            1,
+            protocol::msg::ObstacleReport {
+                reporter,
+                added: Region::from_cells(cells),
+                cleared: Region::new(),
+                sensed_sim_s: 0.25,
+                motion: ObstacleMotion::Static,
+            },
+        )
+    }
+
+    fn receive(inbox: &mut Inbox, env: &Envelope) {
+        accept(0, inbox, &protocol::codec::encode(env).unwrap());
+    }
+
+    struct Run {
+        agent: Agent,
+        acks: usize,
+        records: usize,
+    }
+
+    /// An agent that has flown tick 1 receives `arrivals` one by one while it waits,
+    /// then the barrier of tick 2 naming them. Returns the agent after the barrier
+    /// and what it sent.
+    fn wait_and_commit(arrivals: &[&Envelope]) -> Run {
+        let fleet = FleetId::new("early").unwrap();
+        let hub = InProcessHub::new();
+        let transport: Arc<dyn Transport> = Arc::new(hub.transport());
+        let seen = transport
+            .subscribe(&topic::all(&fleet))
+            .expect("subscribes");
+        let mut out = Outbox::new(
+            transport.clone(),
+            protocol::msg::Stamper::new(&fleet, "uav-0").unwrap(),
+        );
+        let mut agent = flying_agent();
+        let mut inbox = Inbox::default();
+        let mut applied = BTreeMap::new();
+        let mut early = EarlyReports::default();
+        early.flown(1, 0.0, 0.25, 0.05);
+        for env in arrivals {
+            receive(&mut inbox, env);
+            early
+                .apply(
+                    &mut agent,
+                    &mut inbox,
+                    &mut applied,
+                    &[0, 1, 2],
+                    &mut out,
+                    &[],
+                    (200, 60),
+                )
+                .unwrap();
+        }
+        let step = Step {
+            tick: 2,
+            step_s: 0.25,
+            barrier: protocol::msg::Barrier {
+                agents: vec![0, 1, 2],
+                plans: vec![],
+                field_version: 0,
+                reports: arrivals
+                    .iter()
+                    .map(|e| (report_key(e).0, e.header.seq))
+                    .collect(),
+            },
+        };
+        let due = barrier_reports(0, &mut inbox, &step, &applied);
+        early
+            .commit(
+                &mut agent,
+                &mut applied,
+                due,
+                &mut out,
+                0.25,
+                &[],
+                (200, 60),
+            )
+            .unwrap();
+        let (mut acks, mut records) = (0, 0);
+        while let Some(d) = seen.try_recv().unwrap() {
+            match protocol::codec::decode(&d.payload).unwrap().body {
+                Body::ReportApplied(_) => acks += 1,
+                Body::PlanningRecord(_) => records += 1,
+                _ => {}
+            }
+        }
+        Run {
+            agent,
+            acks,
+            records,
+        }
+    }
+
+    /// The same reports applied at the barrier in barrier order, nothing early.
+    fn at_the_barrier(reports: &[&Envelope]) -> Agent {
+        let fleet = FleetId::new("late").unwrap();
+        let hub = InProcessHub::new();
+        let mut out = Outbox::new(
+            Arc::new(hub.transport()),
+            protocol::msg::Stamper::new(&fleet, "uav-0").unwrap(),
+        );
+        let mut agent = flying_agent();
+        let mut applied = BTreeMap::new();
+        let mut early = EarlyReports::default();
+        let due: Vec<Envelope> = reports.iter().map(|e| (*e).clone()).collect();
+        early
+            .commit(
+                &mut agent,
+                &mut applied,
+                due,
+                &mut out,
+                0.25,
+                &[],
+                (200, 60),
+            )
+            .unwrap();
+        agent
+    }
+
+    #[test]
+    fn reports_applied_early_in_any_order_leave_the_agent_as_the_barrier_would() {
+        let fleet = FleetId::new("early").unwrap();
+        let (a, b) = (report(&fleet, 1, 120), report(&fleet, 2, 150));
+        let reference = format!("{:?}", at_the_barrier(&[&a, &b]));
+        // In order: uav-2's report could still be preceded (uav-1 has not finished
+        // its tick), so it is applied on a snapshot that is kept.
+        let in_order = wait_and_commit(&[&a, &b]);
+        assert_eq!(format!("{:?}", in_order.agent), reference);
+        // Out of order: the snapshot is restored and both re-applied in order.
+        let reversed = wait_and_commit(&[&b, &a]);
+        assert_eq!(format!("{:?}", reversed.agent), reference);
+        // Each report acknowledged exactly once, and the replans published once.
+        for run in [&in_order, &reversed] {
+            assert_eq!(run.acks, 2);
+            assert!(
+                run.records >= 1,
+                "the block across the route makes it replan"
+            );
+        }
+        assert_eq!(in_order.records, reversed.records);
+    }
+}
