@@ -363,9 +363,7 @@ pub fn run(
     let mut inbox = Inbox::default();
     let mut last_report_seq: Option<u64> = None;
     let mut reports_sent = 0u64;
-    let mut applied_reports: BTreeMap<UavId, u64> = BTreeMap::new();
-    let mut early = EarlyReports::default();
-    let mut fleet_agents: Vec<UavId> = Vec::new();
+    let mut early = EarlyReports::new(names.clone(), (gw, gh));
     let mut next_tick = 1u64;
     let mut sim_s = 0.0f64;
     let mut pace: Option<(Instant, f64)> = None;
@@ -451,15 +449,7 @@ pub fn run(
 
         let Some((t0, factor, step)) = inbox.clocks.get(&next_tick).cloned() else {
             inputs.pump(me, &mut inbox, Duration::from_millis(50))?;
-            early.apply(
-                &mut agent,
-                &mut inbox,
-                &mut applied_reports,
-                &fleet_agents,
-                &mut out,
-                &names,
-                (gw, gh),
-            )?;
+            early.apply(&mut agent, &mut inbox, &mut out)?;
             continue;
         };
         // Wait until the barrier is complete.
@@ -478,15 +468,7 @@ pub fn run(
                 return Err(RunError::Stopped);
             }
             inputs.pump(me, &mut inbox, Duration::from_millis(20))?;
-            early.apply(
-                &mut agent,
-                &mut inbox,
-                &mut applied_reports,
-                &fleet_agents,
-                &mut out,
-                &names,
-                (gw, gh),
-            )?;
+            early.apply(&mut agent, &mut inbox, &mut out)?;
         }
         let waited_s = since.elapsed().as_secs_f64();
         if waited_s > 0.01 {
@@ -497,17 +479,7 @@ pub fn run(
         // Apply in a fixed order: reports by reporter then sequence (most of them
         // already applied while waiting, see `EarlyReports`), plan, field updates,
         // peers.
-        let due = barrier_reports(me, &mut inbox, &step, &applied_reports);
-        early.commit(
-            &mut agent,
-            &mut applied_reports,
-            due,
-            &mut out,
-            t0,
-            &names,
-            (gw, gh),
-        )?;
-        fleet_agents.clone_from(&step.barrier.agents);
+        early.commit(&mut agent, &mut inbox, &step, &mut out, t0)?;
         if let Some(p) = inbox.plan.take()
             && p.plan_version > inbox.plan_version_applied
         {
@@ -739,6 +711,14 @@ fn report_input(env: &Envelope, names: &[String], (gw, gh): (u32, u32)) -> Optio
 /// then turns up, the barrier restores the snapshot and applies everything in order.
 #[derive(Default)]
 struct EarlyReports {
+    /// The scenario's equipment names (reports carry an index).
+    names: Vec<String>,
+    /// Grid width and height, cells.
+    grid: (u32, u32),
+    /// Per reporter, the highest sequence number applied.
+    applied: BTreeMap<UavId, u64>,
+    /// The UAVs of the last barrier.
+    agents: Vec<UavId>,
     /// The tick flown last (0 before the first).
     tick: u64,
     /// Its start and end, simulated seconds.
@@ -761,6 +741,15 @@ struct EarlyReports {
 }
 
 impl EarlyReports {
+    /// Nothing applied yet, on a `grid` (width, height) with equipment `names`.
+    fn new(names: Vec<String>, grid: (u32, u32)) -> Self {
+        Self {
+            names,
+            grid,
+            ..Self::default()
+        }
+    }
+
     /// The agent has flown `tick`, from `t0` to `t1` in sub-steps of `dt`.
     fn flown(&mut self, tick: u64, t0: f64, t1: f64, dt: f64) {
         self.tick = tick;
@@ -771,8 +760,8 @@ impl EarlyReports {
     /// Whether a report of `reporter` could still be preceded in barrier order by one
     /// this agent has not received: some lower-id peer has not sent its telemetry for
     /// the tick, or not every report that telemetry names has arrived.
-    fn may_be_preceded(&self, me: UavId, reporter: UavId, inbox: &Inbox, agents: &[UavId]) -> bool {
-        agents.iter().any(|&u| {
+    fn may_be_preceded(&self, me: UavId, reporter: UavId, inbox: &Inbox) -> bool {
+        self.agents.iter().any(|&u| {
             if u >= reporter || u == me {
                 return false;
             }
@@ -785,16 +774,11 @@ impl EarlyReports {
     }
 
     /// Applies, in barrier order, every report received from the tick just flown.
-    #[allow(clippy::too_many_arguments)]
     fn apply(
         &mut self,
         agent: &mut Agent,
         inbox: &mut Inbox,
-        applied: &mut BTreeMap<UavId, u64>,
-        agents: &[UavId],
         out: &mut Outbox,
-        names: &[String],
-        grid: (u32, u32),
     ) -> Result<(), RunError> {
         if self.tick == 0 {
             return Ok(());
@@ -804,7 +788,7 @@ impl EarlyReports {
         let (t0, t1) = self.span;
         let mut candidates: Vec<(UavId, u64)> = Vec::new();
         for (r, m) in &inbox.reports {
-            let from = applied.get(r).map_or(0, |s| s + 1);
+            let from = self.applied.get(r).map_or(0, |s| s + 1);
             for (seq, env) in m.range(from..) {
                 if let Body::ObstacleReport(rep) = &env.body
                     && rep.sensed_sim_s > t0 + eps
@@ -819,7 +803,7 @@ impl EarlyReports {
             let Some(env) = inbox.reports.get_mut(&r).and_then(|m| m.remove(&seq)) else {
                 continue;
             };
-            let Some(report) = report_input(&env, names, grid) else {
+            let Some(report) = report_input(&env, &self.names, self.grid) else {
                 continue;
             };
             if self.last_key.is_some_and(|k| key < k) {
@@ -832,11 +816,8 @@ impl EarlyReports {
                     );
                 }
             }
-            if self.snapshot.is_none()
-                && !self.out_of_order
-                && self.may_be_preceded(me, r, inbox, agents)
-            {
-                self.snapshot = Some((Box::new(agent.clone()), applied.clone()));
+            if self.snapshot.is_none() && !self.out_of_order && self.may_be_preceded(me, r, inbox) {
+                self.snapshot = Some((Box::new(agent.clone()), self.applied.clone()));
             }
             let began = Instant::now();
             let outs = agent.handle(AgentInput::Report(report));
@@ -853,7 +834,7 @@ impl EarlyReports {
                 self.held.extend(outs);
                 self.since_snapshot.push(env.clone());
             } else {
-                emit(out, agent, &outs, t1, &mut Emitted::default(), names)?;
+                emit(out, agent, &outs, t1, &mut Emitted::default(), &self.names)?;
             }
             out.send(
                 t1,
@@ -865,27 +846,25 @@ impl EarlyReports {
                 },
             )?;
             self.acked.insert(key);
-            applied.insert(r, seq);
+            self.applied.insert(r, seq);
             self.last_key = Some(self.last_key.map_or(key, |k| k.max(key)));
         }
         Ok(())
     }
 
-    /// At the barrier: keeps what was applied early when it was in barrier order (or
-    /// restores the snapshot and re-applies it all in order), then applies `due`, the
-    /// barrier's reports not applied yet. Starts the next tick afresh.
-    #[allow(clippy::too_many_arguments)]
+    /// At the barrier of `step`: keeps what was applied early when it was in barrier
+    /// order (or restores the snapshot and re-applies it all in order), then applies
+    /// the barrier's reports not applied yet. Starts the next tick afresh.
     fn commit(
         &mut self,
         agent: &mut Agent,
-        applied: &mut BTreeMap<UavId, u64>,
-        mut due: Vec<Envelope>,
+        inbox: &mut Inbox,
+        step: &Step,
         out: &mut Outbox,
         t0: f64,
-        names: &[String],
-        grid: (u32, u32),
     ) -> Result<(), RunError> {
         let me = agent.config().uav;
+        let mut due = barrier_reports(me, inbox, step, &self.applied);
         let late = |e: &Envelope| self.last_key.is_some_and(|k| report_key(e) < k);
         let rollback = self.out_of_order || due.iter().any(late);
         match self.snapshot.take() {
@@ -896,7 +875,7 @@ impl EarlyReports {
                     "reports arrived out of order; re-applied in order"
                 );
                 *agent = *saved;
-                *applied = saved_applied;
+                self.applied = saved_applied;
                 self.held.clear();
                 due.append(&mut self.since_snapshot);
             }
@@ -909,18 +888,18 @@ impl EarlyReports {
                     );
                 }
                 let held = std::mem::take(&mut self.held);
-                emit(out, agent, &held, t0, &mut Emitted::default(), names)?;
+                emit(out, agent, &held, t0, &mut Emitted::default(), &self.names)?;
             }
         }
         due.sort_by_key(report_key);
         for env in due {
             let key = report_key(&env);
-            let Some(report) = report_input(&env, names, grid) else {
+            let Some(report) = report_input(&env, &self.names, self.grid) else {
                 continue;
             };
             let outs = agent.handle(AgentInput::Report(report));
             let mut e = Emitted::default();
-            emit(out, agent, &outs, t0, &mut e, names)?;
+            emit(out, agent, &outs, t0, &mut e, &self.names)?;
             if !self.acked.contains(&key) {
                 out.send(
                     t0,
@@ -932,10 +911,14 @@ impl EarlyReports {
                     },
                 )?;
             }
-            let seq = applied.entry(key.0).or_insert(key.1);
+            let seq = self.applied.entry(key.0).or_insert(key.1);
             *seq = (*seq).max(key.1);
         }
         *self = Self {
+            names: std::mem::take(&mut self.names),
+            grid: self.grid,
+            applied: std::mem::take(&mut self.applied),
+            agents: step.barrier.agents.clone(),
             tick: self.tick,
             span: self.span,
             dt: self.dt,
@@ -1132,10 +1115,10 @@ mod tests {
         records: usize,
     }
 
-    /// An agent that has flown tick 1 receives `arrivals` one by one while it waits,
-    /// then the barrier of tick 2 naming them. Returns the agent after the barrier
-    /// and what it sent.
-    fn wait_and_commit(arrivals: &[&Envelope]) -> Run {
+    /// An agent that has flown tick 1 receives `arrivals` one by one while it waits
+    /// (applying them as they come when `early`), then the barrier of tick 2 naming
+    /// them. Returns the agent after the barrier and what it sent.
+    fn wait_and_commit(arrivals: &[&Envelope], early_too: bool) -> Run {
         let fleet = FleetId::new("early").unwrap();
         let hub = InProcessHub::new();
         let transport: Arc<dyn Transport> = Arc::new(hub.transport());
@@ -1148,22 +1131,17 @@ mod tests {
         );
         let mut agent = flying_agent();
         let mut inbox = Inbox::default();
-        let mut applied = BTreeMap::new();
-        let mut early = EarlyReports::default();
+        let mut early = EarlyReports {
+            agents: vec![0, 1, 2],
+            ..EarlyReports::new(Vec::new(), (200, 60))
+        };
         early.flown(1, 0.0, 0.25, 0.05);
         for env in arrivals {
             receive(&mut inbox, env);
-            early
-                .apply(
-                    &mut agent,
-                    &mut inbox,
-                    &mut applied,
-                    &[0, 1, 2],
-                    &mut out,
-                    &[],
-                    (200, 60),
-                )
-                .unwrap();
+            if !early_too {
+                continue;
+            }
+            early.apply(&mut agent, &mut inbox, &mut out).unwrap();
         }
         let step = Step {
             tick: 2,
@@ -1178,17 +1156,8 @@ mod tests {
                     .collect(),
             },
         };
-        let due = barrier_reports(0, &mut inbox, &step, &applied);
         early
-            .commit(
-                &mut agent,
-                &mut applied,
-                due,
-                &mut out,
-                0.25,
-                &[],
-                (200, 60),
-            )
+            .commit(&mut agent, &mut inbox, &step, &mut out, 0.25)
             .unwrap();
         let (mut acks, mut records) = (0, 0);
         while let Some(d) = seen.try_recv().unwrap() {
@@ -1205,52 +1174,28 @@ mod tests {
         }
     }
 
-    /// The same reports applied at the barrier in barrier order, nothing early.
-    fn at_the_barrier(reports: &[&Envelope]) -> Agent {
-        let fleet = FleetId::new("late").unwrap();
-        let hub = InProcessHub::new();
-        let mut out = Outbox::new(
-            Arc::new(hub.transport()),
-            protocol::msg::Stamper::new(&fleet, "uav-0").unwrap(),
-        );
-        let mut agent = flying_agent();
-        let mut applied = BTreeMap::new();
-        let mut early = EarlyReports::default();
-        let due: Vec<Envelope> = reports.iter().map(|e| (*e).clone()).collect();
-        early
-            .commit(
-                &mut agent,
-                &mut applied,
-                due,
-                &mut out,
-                0.25,
-                &[],
-                (200, 60),
-            )
-            .unwrap();
-        agent
-    }
-
     #[test]
     fn reports_applied_early_in_any_order_leave_the_agent_as_the_barrier_would() {
         let fleet = FleetId::new("early").unwrap();
         let (a, b) = (report(&fleet, 1, 120), report(&fleet, 2, 150));
-        let reference = format!("{:?}", at_the_barrier(&[&a, &b]));
+        let at_barrier = wait_and_commit(&[&b, &a], false);
+        let reference = format!("{:?}", at_barrier.agent);
         // In order: uav-2's report could still be preceded (uav-1 has not finished
         // its tick), so it is applied on a snapshot that is kept.
-        let in_order = wait_and_commit(&[&a, &b]);
+        let in_order = wait_and_commit(&[&a, &b], true);
         assert_eq!(format!("{:?}", in_order.agent), reference);
         // Out of order: the snapshot is restored and both re-applied in order.
-        let reversed = wait_and_commit(&[&b, &a]);
+        let reversed = wait_and_commit(&[&b, &a], true);
         assert_eq!(format!("{:?}", reversed.agent), reference);
         // Each report acknowledged exactly once, and the replans published once.
-        for run in [&in_order, &reversed] {
+        for run in [&at_barrier, &in_order, &reversed] {
             assert_eq!(run.acks, 2);
             assert!(
                 run.records >= 1,
                 "the block across the route makes it replan"
             );
         }
-        assert_eq!(in_order.records, reversed.records);
+        assert_eq!(in_order.records, at_barrier.records);
+        assert_eq!(reversed.records, at_barrier.records);
     }
 }
