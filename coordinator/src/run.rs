@@ -35,6 +35,10 @@ pub const GLOBAL_REPLAN_INTERVAL_S: f64 = 5.0;
 /// How long a UAV must have reported Done before its region's uncovered cells are
 /// replanned for it, seconds (its last covered cells arrive with its telemetry).
 pub const CLEANUP_AFTER_DONE_S: f64 = 1.0;
+/// A UAV that has held Unsafe this long (no safe route from where it is, say inside a
+/// block of crop that grew past the flight floor) hands its uncovered cells to the
+/// others, as a lost one does, simulated seconds.
+pub const STUCK_UNSAFE_S: f64 = 60.0;
 
 /// How a coordinator runs.
 #[derive(Clone, Debug)]
@@ -273,6 +277,8 @@ struct AgentView {
     cleanups: u32,
     /// Consecutive ticks it reported Done.
     done_ticks: u32,
+    /// Consecutive ticks it reported Unsafe.
+    unsafe_ticks: u32,
     /// Simulated time of its last global replan.
     last_global_replan_s: f64,
     /// A global replan is wanted (the map changed under its route).
@@ -429,6 +435,7 @@ pub fn run(
                     cleanup_tried: BTreeSet::new(),
                     cleanups: 0,
                     done_ticks: 0,
+                    unsafe_ticks: 0,
                     last_global_replan_s: f64::NEG_INFINITY,
                     replan_wanted: false,
                     last_report_seq: None,
@@ -578,6 +585,11 @@ pub fn run(
                         } else {
                             a.done_ticks = 0;
                         }
+                        if t.state == FlightState::Unsafe {
+                            a.unsafe_ticks += 1;
+                        } else {
+                            a.unsafe_ticks = 0;
+                        }
                         a.last = Some(t.clone());
                         telemetry_in.insert(t.uav);
                     }
@@ -700,15 +712,17 @@ pub fn run(
                 replanned.insert(a.uav);
             }
         }
-        // Agents that vanished: their uncovered cells go to the nearest live agents.
+        // Agents that vanished, or hold Unsafe for good: their uncovered cells go to
+        // the nearest other agents.
         let lost: Vec<UavId> = agents
             .values()
-            .filter(|a| !a.alive && !reassigned.contains(&a.uav))
+            .filter(|a| !a.alive || a.unsafe_ticks as f64 * cfg.step_s >= STUCK_UNSAFE_S)
+            .filter(|a| !reassigned.contains(&a.uav))
             .map(|a| a.uav)
             .collect();
         if !lost.is_empty() && !point_to_point {
-            let receivers = reassign(&mut plan, &gp, &agents, &lost, &covered);
             reassigned.extend(lost.iter().copied());
+            let receivers = reassign(&mut plan, &gp, &agents, &lost, &reassigned, &covered);
             replanned.extend(receivers);
         }
 
@@ -1193,19 +1207,20 @@ fn coverage_message(
     }
 }
 
-/// Gives the uncovered cells of vanished agents' regions to the live agent nearest
-/// to each (geodesic distance on G' from its current position); returns the agents
-/// that received cells.
+/// Gives the uncovered cells of `lost` agents' regions (vanished or stuck) to the
+/// live agent nearest to each (geodesic distance on G' from its current position),
+/// none of `excluded`; returns the agents that received cells.
 fn reassign(
     plan: &mut FleetPlan,
     gp: &Grid,
     agents: &BTreeMap<UavId, AgentView>,
     lost: &[UavId],
+    excluded: &BTreeSet<UavId>,
     covered: &[bool],
 ) -> BTreeSet<UavId> {
     let live: Vec<(UavId, Cell)> = agents
         .values()
-        .filter(|a| a.alive)
+        .filter(|a| a.alive && !excluded.contains(&a.uav))
         .filter_map(|a| {
             let p = pt(a.last.as_ref()?.position);
             let c = gp.cell_at(p).filter(|c| gp.is_free(*c))?;
@@ -1237,7 +1252,7 @@ fn reassign(
         }
     }
     for u in lost {
-        tracing::info!(uav = u, to = ?receivers, "reassigned the uncovered cells of a lost agent");
+        tracing::info!(uav = u, to = ?receivers, "reassigned the uncovered cells of an agent gone or stuck");
     }
     receivers
 }
