@@ -716,12 +716,12 @@ fn unsafe_failure(who: &str, reason: &UnsafeReason) -> Failure {
 /// compares the ends with S and D).
 fn sampled(t: &Trajectory, cell_m: f64, s: Point, d: Point) -> Vec<Point> {
     let mut pts: Vec<Point> = Vec::new();
-    for x in t.samples(0.0, t.length(), cell_m / 256.0) {
+    for x in t.sample_points(0.0, t.length(), cell_m / 256.0) {
         if pts
             .last()
-            .is_none_or(|q: &Point| (q - x.point).norm() > 1e-9 * cell_m)
+            .is_none_or(|q: &Point| (q - x).norm() > 1e-9 * cell_m)
         {
-            pts.push(x.point);
+            pts.push(x);
         }
     }
     let mut out: Vec<Point> = Vec::with_capacity(pts.len());

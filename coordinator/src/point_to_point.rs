@@ -14,6 +14,18 @@
 //! the dilation's cell-sized rounding (that rounding would push routes wider than the
 //! reference they are measured against).
 //!
+//! Segments are checked with a [`ClearanceMap`] of G built once per problem (the same
+//! verdicts as `segment_is_clear`, read mostly from a bit map of cells nothing can
+//! break the margin in).
+//!
+//! The run stops early once the best route is as short as the any-angle reference
+//! ([`GeneticProblem::quality_bound`]): the bound is the fitness of a route of the
+//! reference's length, less its arc tolerance, with the least energy that length
+//! allows and no exposure. Departure, in one line: the reference is taken as the
+//! shortest route, which it is up to that tolerance where its search runs the full
+//! tangent graph (up to `GLOBAL_CORNER_LIMIT` obstacle corners) and only nearly
+//! elsewhere; there, a run that matches the reference stops with it.
+//!
 //! Operators: random walks on G' from S to D, loop-erased and string-pulled (3.4.1);
 //! compatibility of waypoints `p_i`, `q_j` is their closeness (eq. 3.7); a waypoint's
 //! effectiveness is its local detour or the blocked segments beside it (3.4.5);
@@ -21,7 +33,7 @@
 //! an obstacle, delete it or split a leg.
 
 use crate::ega::fitness::{FuzzyFitness, LowerBounds, RouteMeasures};
-use crate::ega::population::grid_random_walk;
+use crate::ega::population::RandomWalker;
 use crate::ega::{
     self, CrossoverSite, EgaParams, Evaluation, GenerationStats, GeneticProblem, MutationMode,
 };
@@ -30,7 +42,7 @@ use crate::route::{Route, exposure_integral};
 use crate::turn::TurnLimit;
 use field_model::energy::EnergyModel;
 use field_model::geometry::angle_between;
-use field_model::search::{any_angle_path, segment_is_clear};
+use field_model::search::{ARC_STEP_RAD, ClearanceMap, any_angle_path_on};
 use field_model::{Grid, Point, Vector};
 use rand::RngExt;
 use rand::rngs::ChaCha8Rng;
@@ -94,7 +106,16 @@ pub struct PointToPointProblem<'a> {
     setup: PointToPointSetup<'a>,
     params: PointToPointParams,
     bounds: LowerBounds,
+    /// The margin rule on G, for every segment check.
+    clearance: ClearanceMap<'a>,
+    /// Random walks on G' toward D; `None` when D is outside G'.
+    walker: Option<RandomWalker>,
+    /// Upper bound on the fitness of any feasible route, once a reference is known.
+    quality_bound: Option<f64>,
 }
+
+/// Samples of a control polygon for [`GeneticProblem::distance`].
+const DISTANCE_SAMPLES: usize = 15;
 
 /// A decoded route and what is wrong with it.
 struct Decoded {
@@ -109,6 +130,10 @@ impl<'a> PointToPointProblem<'a> {
     /// The problem for `setup`.
     pub fn new(setup: PointToPointSetup<'a>, params: &PointToPointParams) -> Self {
         let l = (setup.goal - setup.start).norm().max(1e-9);
+        let walker = setup
+            .gp
+            .cell_at(setup.goal)
+            .map(|d| RandomWalker::new(setup.gp, d, params.walk_bias));
         Self {
             setup,
             params: params.clone(),
@@ -116,7 +141,65 @@ impl<'a> PointToPointProblem<'a> {
                 length_m: l,
                 energy_j: l * setup.energy.cruise_j_per_m * setup.energy.min_wind_factor(),
             },
+            clearance: ClearanceMap::new(setup.g, params.safety_margin_m),
+            walker,
+            quality_bound: None,
         }
+    }
+
+    /// Bounds the fitness by a shortest route length: no feasible route is taken to
+    /// be shorter than `length_m / (1 + tolerance)`, `tolerance` being the factor by
+    /// which the any-angle reference's arcs may exceed true arcs. From then on the run
+    /// stops when its best route reaches that bound (module docs).
+    pub fn bound_by_shortest_length(&mut self, length_m: f64) {
+        // Arc pieces of at most ARC_STEP_RAD circumscribe the disc: tan(d/2) / (d/2).
+        let half = 0.5 * ARC_STEP_RAD;
+        let tolerance = half.tan() / half - 1.0;
+        let l = (length_m / (1.0 + tolerance)).max(self.bounds.length_m);
+        if !l.is_finite() {
+            return;
+        }
+        let e = self.setup.energy;
+        let best = RouteMeasures {
+            length_m: l,
+            // Legs at the most favourable heading, no turns, no climbs.
+            energy_j: l * e.cruise_j_per_m * e.min_wind_factor(),
+            covered_fraction: 1.0,
+            exposure: 0.0,
+            violation: 0.0,
+        };
+        self.quality_bound = Some(self.setup.fitness.adjusted(&best, &self.bounds));
+    }
+
+    /// Points at fractions `k / 16` (`k = 1..=15`) of the control polygon's length.
+    fn distance_samples(&self, c: &Waypoints) -> [Point; DISTANCE_SAMPLES] {
+        let p = self.control(c);
+        let total: f64 = p.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        let sample = |f: f64| -> Point {
+            let mut target = f * total;
+            for w in p.windows(2) {
+                let l = (w[1] - w[0]).norm();
+                if target <= l && l > 0.0 {
+                    return w[0] + (w[1] - w[0]) * (target / l);
+                }
+                target -= l;
+            }
+            p[p.len() - 1]
+        };
+        std::array::from_fn(|i| sample((i + 1) as f64 / 16.0))
+    }
+
+    /// The distance of two chromosomes from their samples.
+    fn sampled_distance(
+        &self,
+        a: &[Point; DISTANCE_SAMPLES],
+        b: &[Point; DISTANCE_SAMPLES],
+    ) -> f64 {
+        let mut sum = 0.0;
+        for (pa, pb) in a.iter().zip(b) {
+            sum += (pa - pb).norm();
+        }
+        (sum / DISTANCE_SAMPLES as f64 / (0.25 * self.bounds.length_m)).min(1.0)
     }
 
     fn control(&self, c: &Waypoints) -> Vec<Point> {
@@ -187,9 +270,8 @@ impl<'a> PointToPointProblem<'a> {
         out.push(ctrl[n - 1]);
         let mut blocked = 0;
         let mut clear_prefix_end = out.len() - 1;
-        let m = self.params.safety_margin_m;
         for k in 1..out.len() {
-            if !segment_is_clear(self.setup.g, out[k - 1], out[k], m) {
+            if !self.clear(out[k - 1], out[k]) {
                 if blocked == 0 {
                     clear_prefix_end = k - 1;
                 }
@@ -206,21 +288,61 @@ impl<'a> PointToPointProblem<'a> {
 
     /// The any-angle shortest path with the same clearance (the reference), if any.
     pub fn reference(&self) -> Option<Vec<Point>> {
-        any_angle_path(
-            self.setup.g,
-            self.setup.start,
-            self.setup.goal,
-            self.params.safety_margin_m,
-        )
-        .map(|p| p.points)
+        any_angle_path_on(&self.clearance, self.setup.start, self.setup.goal).map(|p| p.points)
     }
 
+    /// `segment_is_clear` on G with the margin.
     fn clear(&self, a: Point, b: Point) -> bool {
-        segment_is_clear(self.setup.g, a, b, self.params.safety_margin_m)
+        self.clearance.segment_clear(a, b)
     }
 
-    /// String-pulls a polyline (start and goal kept) by the clearance rule.
+    /// String-pulls a polyline (start and goal kept) by the clearance rule: first
+    /// along it, from each kept point on to a point where sight ends (the next point
+    /// is hidden), found by galloping and bisection, so a leg of `n` points costs
+    /// `O(log n)` checks; then from each kept point to the farthest kept point in
+    /// clear sight.
     fn pull(&self, pts: &[Point]) -> Vec<Point> {
+        if pts.len() <= 2 {
+            return pts.to_vec();
+        }
+        let last = pts.len() - 1;
+        let mut kept = vec![pts[0]];
+        let mut anchor = 0;
+        while anchor < last {
+            let seen = |j: usize| self.clear(pts[anchor], pts[j]);
+            // Gallop: the farthest of anchor + 1, + 2, + 4, ... in sight, and the first
+            // hidden one after it.
+            let (mut lo, mut hi) = (anchor + 1, None);
+            let mut step = 1;
+            while lo < last {
+                let j = (anchor + 2 * step).min(last);
+                if seen(j) {
+                    lo = j;
+                    step *= 2;
+                } else {
+                    hi = Some(j);
+                    break;
+                }
+            }
+            // Bisect between them: `lo` in sight (or the next point), `hi` hidden.
+            if let Some(mut hi) = hi {
+                while hi - lo > 1 {
+                    let mid = lo + (hi - lo) / 2;
+                    if seen(mid) {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+            }
+            kept.push(pts[lo]);
+            anchor = lo;
+        }
+        self.pull_farthest(&kept)
+    }
+
+    /// From each kept point, on to the farthest point of `pts` in clear sight.
+    fn pull_farthest(&self, pts: &[Point]) -> Vec<Point> {
         if pts.len() <= 2 {
             return pts.to_vec();
         }
@@ -257,9 +379,9 @@ impl GeneticProblem for PointToPointProblem<'_> {
 
     fn random_walk(&self, rng: &mut ChaCha8Rng) -> Option<Waypoints> {
         let gp = self.setup.gp;
-        let (s, d) = (gp.cell_at(self.setup.start)?, gp.cell_at(self.setup.goal)?);
+        let s = gp.cell_at(self.setup.start)?;
         let max_steps = 50 * (gp.width() as usize + gp.height() as usize);
-        let cells = grid_random_walk(gp, s, d, self.params.walk_bias, max_steps, rng)?;
+        let cells = self.walker.as_ref()?.walk(s, max_steps, rng)?;
         let mut pts: Vec<Point> = Vec::with_capacity(cells.len() + 2);
         pts.push(self.setup.start);
         pts.extend(
@@ -313,27 +435,28 @@ impl GeneticProblem for PointToPointProblem<'_> {
     }
 
     fn distance(&self, a: &Waypoints, b: &Waypoints) -> f64 {
-        // Mean distance between the two control polygons sampled at 16 fractions of
-        // their length, over the straight-line distance.
-        let (pa, pb) = (self.control(a), self.control(b));
-        let sample = |p: &[Point], f: f64| -> Point {
-            let total: f64 = p.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
-            let mut target = f * total;
-            for w in p.windows(2) {
-                let l = (w[1] - w[0]).norm();
-                if target <= l && l > 0.0 {
-                    return w[0] + (w[1] - w[0]) * (target / l);
-                }
-                target -= l;
+        // Mean distance between the two control polygons sampled at 15 fractions of
+        // their length, over a quarter of the straight-line distance.
+        self.sampled_distance(&self.distance_samples(a), &self.distance_samples(b))
+    }
+
+    fn pairwise_distances(&self, chromosomes: &[&Waypoints]) -> Vec<f64> {
+        let samples: Vec<_> = chromosomes
+            .iter()
+            .map(|c| self.distance_samples(c))
+            .collect();
+        let n = samples.len();
+        let mut out = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+        for i in 0..n {
+            for j in i + 1..n {
+                out.push(self.sampled_distance(&samples[i], &samples[j]));
             }
-            p[p.len() - 1]
-        };
-        let mut sum = 0.0;
-        for k in 1..16 {
-            let f = k as f64 / 16.0;
-            sum += (sample(&pa, f) - sample(&pb, f)).norm();
         }
-        (sum / 15.0 / (0.25 * self.bounds.length_m)).min(1.0)
+        out
+    }
+
+    fn quality_bound(&self) -> Option<f64> {
+        self.quality_bound
     }
 
     fn crossover_sites(&self, p: &Waypoints, q: &Waypoints) -> Vec<CrossoverSite> {
@@ -535,8 +658,11 @@ pub fn plan_point_to_point(
     warm_start: Option<Waypoints>,
     on_generation: impl FnMut(&GenerationStats),
 ) -> Option<PointToPointPlan> {
-    let problem = PointToPointProblem::new(setup, params);
+    let mut problem = PointToPointProblem::new(setup, params);
     let reference = problem.reference();
+    if let Some(r) = &reference {
+        problem.bound_by_shortest_length(field_model::geometry::polyline_length(r));
+    }
     let mut seeds: Vec<Waypoints> = warm_start.into_iter().collect();
     let mut seed_length_m = None;
     if params.seed_with_any_angle

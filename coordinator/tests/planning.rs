@@ -219,6 +219,46 @@ fn paper_map_route_meets_the_targets() {
 }
 
 #[test]
+fn a_run_that_matches_the_reference_stops_at_the_bound_and_is_repeatable() {
+    let (g, s, d) = testbed::paper_like_map(2);
+    let gp = field_model::morphology::refine(
+        &g,
+        &RefineParams {
+            speck_radius_m: 0.0,
+            gap_radius_m: 0.0,
+            safety_margin_m: 1000.0,
+        },
+    )
+    .expect("G'");
+    let (e, f) = (EnergyModel::default(), FuzzyFitness::default());
+    let setup = paper_setup(&g, &gp, s, d, &e, &f);
+    // The paper scenario's epsilon and K.
+    let ega = EgaParams {
+        epsilon: 1e-4,
+        stall_generations: 15,
+        ..EgaParams::default()
+    };
+    let params = PointToPointParams::default();
+    let p = plan_point_to_point(setup, &params, &ega, 5, None, |_| {}).expect("route");
+    let reference = p.reference_length_m.expect("reference");
+    if p.route.length_m <= reference * (1.0 + 1e-9) {
+        // The seed already is the reference: one generation of the operators runs, then
+        // the bound stops the run long before K quiet generations would.
+        assert!(p.history.len() >= 2, "{}", p.history.len());
+        assert!(
+            p.history.len() < ega.stall_generations + 1,
+            "{}",
+            p.history.len()
+        );
+    }
+    assert!(p.route.length_m <= 1.02 * reference);
+    assert!(p.min_clearance_m >= 1000.0 - 1e-6);
+    assert_turn_limit(&setup.turn, 0, &p.route.points, true);
+    let q = plan_point_to_point(setup, &params, &ega, 5, None, |_| {}).expect("route");
+    assert_eq!(p, q, "same seed, same plan");
+}
+
+#[test]
 fn replanning_touches_only_affected_routes_and_covers_the_remainder() {
     let input = small_input(5);
     let plan = plan_fleet(&input, None).expect("plan");
@@ -338,6 +378,10 @@ proptest! {
                 let m = p.mutate_gene(&a, gene % a.points.len().max(1), mode, &mut rng);
                 prop_assert!(p.is_valid(&m));
             }
+            let c = p.mutate_gene(&b, gene % b.points.len().max(1), MutationMode::Uniform, &mut rng);
+            let pairs = p.pairwise_distances(&[&a, &b, &c]);
+            let one_by_one = [p.distance(&a, &b), p.distance(&a, &c), p.distance(&b, &c)];
+            prop_assert_eq!(pairs, one_by_one.to_vec());
         }
     }
 }

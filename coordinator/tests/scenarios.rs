@@ -71,7 +71,7 @@ fn from_scenario_maps_every_planning_key() {
 
     let s = load("03_medium_farm_crop_growth");
     let input = FleetPlanInput::from_scenario(&s).expect("input");
-    assert_eq!(input.partition.target_imbalance, 1.05);
+    assert_eq!(input.partition.target_imbalance, 1.01);
     assert_eq!(input.energy.cruise_j_per_m, 28.0);
     assert_eq!(input.starts.len(), 5);
     let u = input

@@ -16,8 +16,15 @@
 //! 4. mutation (`mutation.rs`): of genes whose `mu_effectiveness > theta`;
 //! 5. control (`control.rs`): a Sugeno controller adapts P_c and P_m from diversity
 //!    and stagnation;
-//! 6. elitism and convergence (`convergence.rs`): eq. 3.9 held for K generations, or
-//!    MaxGen.
+//! 6. elitism and convergence (`convergence.rs`): eq. 3.9 held for K generations, the
+//!    best reached the problem's quality bound (see below), or MaxGen.
+//!
+//! A problem that knows an upper bound on Q ([`GeneticProblem::quality_bound`]) lets
+//! the run stop as soon as the best feasible chromosome is within epsilon of it: from
+//! then on no generation can improve Q by epsilon, so eq. 3.9 would hold in every
+//! later generation and waiting K of them cannot change the answer. The test runs
+//! where eq. 3.9's does, after each generation, so at least one generation of the
+//! operators always runs.
 //!
 //! [`GaVariant::Plain`] runs the same loop as a textbook GA (tournament selection,
 //! one-point crossover at a random site, uniform mutation at fixed P_c and P_m), the
@@ -92,6 +99,28 @@ pub trait GeneticProblem {
     /// Dissimilarity of two chromosomes in `[0, 1]` (0 = identical), for the
     /// diversity contribution of selection and the controller.
     fn distance(&self, a: &Self::Chromosome, b: &Self::Chromosome) -> f64;
+
+    /// [`Self::distance`] of every pair `i < j` of `chromosomes`, in the order
+    /// `(0, 1), (0, 2), ..., (0, n-1), (1, 2), ...`. A problem whose distance does most
+    /// of its work per chromosome overrides this to do that work once per chromosome;
+    /// the values must be those `distance` gives.
+    fn pairwise_distances(&self, chromosomes: &[&Self::Chromosome]) -> Vec<f64> {
+        let n = chromosomes.len();
+        let mut out = Vec::with_capacity(n * n.saturating_sub(1) / 2);
+        for i in 0..n {
+            for j in i + 1..n {
+                out.push(self.distance(chromosomes[i], chromosomes[j]));
+            }
+        }
+        out
+    }
+
+    /// An upper bound on the fitness of every feasible chromosome, if the problem
+    /// knows one; `None` (the default) when it does not. The bound must hold, or the
+    /// run may stop before a better chromosome is found.
+    fn quality_bound(&self) -> Option<f64> {
+        None
+    }
 
     /// Every admissible crossover site with its compatibility (eq. 3.7).
     fn crossover_sites(&self, p: &Self::Chromosome, q: &Self::Chromosome) -> Vec<CrossoverSite>;
@@ -238,8 +267,11 @@ pub struct EgaRun<C> {
     pub random_walk_best: Option<Evaluation>,
     /// One entry per generation, the initial population first.
     pub history: Vec<GenerationStats>,
-    /// Whether eq. 3.9 stopped the run (else MaxGen did).
+    /// Whether eq. 3.9 or the quality bound stopped the run (else MaxGen did).
     pub converged: bool,
+    /// Whether the best reached the problem's quality bound (within epsilon), which
+    /// stopped the run.
+    pub reached_bound: bool,
 }
 
 /// One evaluated member of the population.
@@ -285,6 +317,8 @@ pub fn run<P: GeneticProblem>(
     let mut history = Vec::with_capacity(params.max_generations + 1);
     let mut stagnation = 0usize;
     let mut converged = false;
+    let mut reached_bound = false;
+    let bound = problem.quality_bound();
 
     let mut scores = selection::score(problem, &pop);
     let stats0 = stats(0, &best, &pop, scores.diversity, p_c, p_m);
@@ -360,6 +394,12 @@ pub fn run<P: GeneticProblem>(
             converged = true;
             break;
         }
+        // The bound: no later generation can improve Q by epsilon (module docs).
+        if best.eval.feasible && bound.is_some_and(|q| best.eval.fitness >= q - params.epsilon) {
+            converged = true;
+            reached_bound = true;
+            break;
+        }
     }
     Some(EgaRun {
         best: best.chromosome,
@@ -368,6 +408,7 @@ pub fn run<P: GeneticProblem>(
         random_walk_best: init.random_walk_best,
         history,
         converged,
+        reached_bound,
     })
 }
 

@@ -50,11 +50,11 @@ pub(crate) fn score<P: GeneticProblem>(problem: &P, pop: &[Member<P::Chromosome>
     let n = pop.len();
     let mut contrib = vec![0.0; n];
     let mut total = 0.0;
+    let chromosomes: Vec<&P::Chromosome> = pop.iter().map(|m| &m.chromosome).collect();
+    let mut distances = problem.pairwise_distances(&chromosomes).into_iter();
     for i in 0..n {
         for j in i + 1..n {
-            let d = problem
-                .distance(&pop[i].chromosome, &pop[j].chromosome)
-                .clamp(0.0, 1.0);
+            let d = distances.next().unwrap_or(0.0).clamp(0.0, 1.0);
             contrib[i] += d;
             contrib[j] += d;
             total += d;

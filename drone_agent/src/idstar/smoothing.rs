@@ -491,6 +491,26 @@ impl Trajectory {
         self.stops.len()
     }
 
+    /// The points of [`Self::samples`], without headings and curvatures (cheaper).
+    pub fn sample_points(&self, s0: f64, s1: f64, step: f64) -> Vec<Point> {
+        let (s0, s1) = (s0.max(0.0), s1.min(self.length()));
+        if s1 < s0 || step <= 0.0 {
+            return Vec::new();
+        }
+        let n = ((s1 - s0) / step).ceil().max(1.0) as usize;
+        (0..=n)
+            .map(|i| {
+                if self.placed.is_empty() {
+                    return Point::origin();
+                }
+                let s = (s0 + (s1 - s0) * i as f64 / n as f64).clamp(0.0, self.length());
+                let k = self.piece_index_at(s);
+                let p = &self.placed[k];
+                p.piece.point(p.t_at(s - self.cum[k]))
+            })
+            .collect()
+    }
+
     /// Samples every `step` metres from `s0` to `s1` (both included).
     pub fn samples(&self, s0: f64, s1: f64, step: f64) -> Vec<TrajectorySample> {
         let (s0, s1) = (s0.max(0.0), s1.min(self.length()));
@@ -953,12 +973,22 @@ impl Smoothed {
 
 /// Designs corners; caches the shape of each turn angle seen (deterministic: the cache
 /// only saves work).
+///
+/// Shapes are designed for the turn angle rounded to [`SHAPE_ANGLE_QUANTUM`] radians
+/// (about a nanoradian), so the many corners of one circumscribed arc, whose angles
+/// differ only in their last bits, share one design. A shape's peak curvature varies
+/// smoothly with the angle and Bezier corners are sized with 0.1 % to spare, far more
+/// than a nanoradian changes it.
 #[derive(Clone, Debug, Default)]
 pub struct Smoother {
     /// Parameters.
     pub params: SmoothingParams,
-    shapes: BTreeMap<u64, Shape>,
+    shapes: BTreeMap<i64, Shape>,
 }
+
+/// Turn angles are rounded to a multiple of this (2^-30 rad) before a corner shape is
+/// designed for them.
+pub const SHAPE_ANGLE_QUANTUM: f64 = 1.0 / (1u64 << 30) as f64;
 
 #[derive(Clone, Copy, Debug)]
 struct Shape {
@@ -985,7 +1015,9 @@ impl Smoother {
     }
 
     fn shape(&mut self, theta: f64) -> Shape {
-        *self.shapes.entry(theta.to_bits()).or_insert_with(|| {
+        let key = (theta / SHAPE_ANGLE_QUANTUM).round() as i64;
+        *self.shapes.entry(key).or_insert_with(|| {
+            let theta = key as f64 * SHAPE_ANGLE_QUANTUM;
             let (lambda_kappa, kappa_hat) = min_curvature_shape(theta);
             Shape {
                 lambda_kappa,
@@ -1438,5 +1470,21 @@ mod tests {
             assert!((sl.start() - t.sample(0.5 * s0).point).norm() < 1e-6);
             assert!((sl.end() - t.sample(s0).point).norm() < 1e-6);
         }
+        for (s0, s1, step) in [(0.0, t.length(), 0.01), (3.0, 17.5, 0.7), (5.0, 2.0, 1.0)] {
+            let points: Vec<Point> = t.samples(s0, s1, step).iter().map(|x| x.point).collect();
+            assert_eq!(t.sample_points(s0, s1, step), points);
+        }
+    }
+
+    #[test]
+    fn corners_of_nearly_equal_angles_share_a_shape() {
+        let mut s = Smoother::new(SmoothingParams::for_turn_limit(1.0, PI / 6.0));
+        let a = s.shape(0.3);
+        let b = s.shape(0.3 + 1e-13);
+        assert_eq!(s.shapes.len(), 1);
+        assert_eq!(a.kappa_hat.to_bits(), b.kappa_hat.to_bits());
+        let c = s.shape(0.3 + 1e-6);
+        assert_eq!(s.shapes.len(), 2);
+        assert!((c.kappa_hat - a.kappa_hat).abs() < 1e-4 * a.kappa_hat);
     }
 }

@@ -9,16 +9,20 @@
 //! 1. A node graph (module `theta_star`): start, goal and the lattice points that
 //!    keep the clearance (cell centres below half a cell of clearance, the half-cell
 //!    lattice from there up), joined by clear segments.
-//! 2. A* on that graph ([`clearance_astar_path`]) and Lazy Theta* (Nash, Koenig,
-//!    Tovey, AAAI 2010, after Theta*, Nash, Daniel, Koenig, Felner, AAAI 2007) on the
-//!    same graph: two proposals for the way around the obstacles.
-//! 3. Each proposal is string-pulled, tightened (vertices pressed against the
-//!    obstacles they turn around) and replaced by the shortest path among the
-//!    obstacle corners near it: bitangents of the clearance discs at convex corners
-//!    and arcs of those discs (module `taut`).
-//! 4. On fields with at most [`GLOBAL_CORNER_LIMIT`] convex obstacle corners, the same
-//!    corner programme over every corner of the field: the full tangent graph, which
-//!    also chooses the way around each obstacle exactly.
+//! 2. A* on that graph ([`clearance_astar_path`]), string-pulled and tightened
+//!    (vertices pressed against the obstacles they turn around): the first proposal
+//!    for the way around the obstacles.
+//! 3. On fields with at most [`GLOBAL_CORNER_LIMIT`] convex obstacle corners, the
+//!    shortest path among all the obstacle corners, bounded by that proposal:
+//!    bitangents of the clearance discs at convex corners and arcs of those discs
+//!    (module `taut`), the full tangent graph, which chooses the way around each
+//!    obstacle exactly.
+//! 4. On larger fields, Lazy Theta* (Nash, Koenig, Tovey, AAAI 2010, after Theta*,
+//!    Nash, Daniel, Koenig, Felner, AAAI 2007) on the same graph as a second proposal,
+//!    and each proposal replaced by the shortest path among the obstacle corners near
+//!    it (the same programme on the corners within a quarter cell of the path). On
+//!    the small fields of step 3 these add nothing the full tangent graph does not
+//!    find, and cost more than half the time, so they are skipped there.
 //!
 //! The shortest clear candidate wins.
 //!
@@ -102,15 +106,33 @@ pub fn any_angle_path(
     if !ends_are_clear(grid, start, goal, clearance_m) {
         return None;
     }
-    let r = clearance_m;
-    if segment_is_clear(grid, start, goal, r) {
+    if segment_is_clear(grid, start, goal, clearance_m) {
         return Some(AnyAnglePath::new(vec![start, goal]));
     }
-    let map = ClearanceMap::new(grid, r);
+    any_angle_path_on(&ClearanceMap::new(grid, clearance_m), start, goal)
+}
+
+/// [`any_angle_path`] with the clearance rule of a [`ClearanceMap`] the caller has
+/// already built (its grid and clearance), for callers that check segments on the same
+/// grid themselves. Same result as `any_angle_path(map.grid(), start, goal,
+/// clearance)`, bit for bit, when the map was built with a finite non-negative
+/// clearance; `None` when it was not.
+pub fn any_angle_path_on(
+    map: &ClearanceMap<'_>,
+    start: Point,
+    goal: Point,
+) -> Option<AnyAnglePath> {
+    let (grid, r) = (map.grid(), map.clearance());
+    if !(map.segment_clear(start, start) && map.segment_clear(goal, goal)) {
+        return None;
+    }
+    if map.segment_clear(start, goal) {
+        return Some(AnyAnglePath::new(vec![start, goal]));
+    }
     let lattice = Lattice::complete_for(r, grid.cell_size());
-    let mut graph = NodeGraph::new(&map, start, goal, lattice);
+    let mut graph = NodeGraph::new(map, start, goal, lattice);
     let astar = search(&mut graph, Mode::AStar)?;
-    let theta = search(&mut graph, Mode::LazyThetaStar);
+    let all = all_corner_discs(grid, r, GLOBAL_CORNER_LIMIT);
     let mut best = AnyAnglePath::new(astar.clone());
     let consider = |points: Vec<Point>, best: &mut AnyAnglePath| {
         let candidate = AnyAnglePath::new(points);
@@ -118,20 +140,27 @@ pub fn any_angle_path(
             *best = candidate;
         }
     };
+    if let Some(all) = all {
+        // Few obstacle corners: the full tangent graph, every corner a candidate, so
+        // the way around each obstacle is chosen exactly too.
+        let pulled = string_pull(map, &astar);
+        let tight = tighten(map, pulled.clone());
+        for candidate in [pulled, tight] {
+            consider(candidate, &mut best);
+        }
+        if let Some(global) = wrap_corners(map, &best.points, Some(&all)) {
+            consider(global, &mut best);
+        }
+        return Some(best);
+    }
+    let theta = search(&mut graph, Mode::LazyThetaStar);
     for path in [Some(astar), theta].into_iter().flatten() {
-        let pulled = string_pull(&map, &path);
-        let tight = tighten(&map, pulled.clone());
-        let wrapped = wrap_corners(&map, &tight, None);
+        let pulled = string_pull(map, &path);
+        let tight = tighten(map, pulled.clone());
+        let wrapped = wrap_corners(map, &tight, None);
         for candidate in [Some(pulled), Some(tight), wrapped].into_iter().flatten() {
             consider(candidate, &mut best);
         }
-    }
-    // On fields with few obstacle corners, the full tangent graph: every corner is a
-    // candidate, so the way around each obstacle is chosen exactly too.
-    if let Some(all) = all_corner_discs(grid, r, GLOBAL_CORNER_LIMIT)
-        && let Some(global) = wrap_corners(&map, &best.points, Some(&all))
-    {
-        consider(global, &mut best);
     }
     Some(best)
 }

@@ -8,10 +8,13 @@
 //! within `r` are visited (a capsule scan, linear in the segment length), where
 //! `segment_clearance` scans the whole bounding box.
 //!
-//! For the many checks of one search, a `ClearanceMap` precomputes which cells are
+//! For the many checks of one search, a [`ClearanceMap`] precomputes which cells are
 //! safe (nothing in them can break the rule) and which are doomed (everything in them
 //! does), so a check reads a bit map along the segment and measures exactly only
-//! near obstacles. Both give the same verdicts, which the tests cross-check.
+//! near obstacles, and only the obstacle squares that can matter there: those within
+//! the clearance of the cell that have a free neighbour (the nearest point of the
+//! obstacles to a free point always lies on such a square). Both give the same
+//! verdicts, which the tests cross-check.
 
 use crate::geometry::{Point, point_segment_distance, segment_box_distance};
 use crate::grid::Grid;
@@ -120,13 +123,27 @@ pub(crate) fn for_each_obstacle_near(
 /// A cell is "safe" when every obstacle square is at least `r` from all of its closed
 /// square (and not touching it), so nothing inside it can break the rule. The map of
 /// safe cells is computed once (a row pass and a column pass, O(cells x reach)), with
-/// prefix counts of unsafe cells per row and per column: a segment whose cells are all
-/// safe is accepted by one count per row (or column) it crosses; otherwise its
+/// bit rows of unsafe cells per row and per column: a segment whose cells are all
+/// safe is accepted by a word or two per row (or column) it crosses; otherwise its
 /// supercover is walked and only obstacles around unsafe cells are measured exactly.
-/// Same verdicts as [`segment_is_clear`].
-pub(crate) struct ClearanceMap<'a> {
+/// Same verdicts as [`segment_is_clear`], for callers that check many segments on one
+/// grid (planners, string pulling): build it once, ask it often.
+///
+/// ```
+/// use field_model::{Grid, Point};
+/// use field_model::search::{ClearanceMap, segment_is_clear};
+/// let g = Grid::from_ascii(&["......", "..##..", "......"], 1.0).unwrap();
+/// let map = ClearanceMap::new(&g, 0.25);
+/// let (a, b) = (Point::new(0.5, 0.5), Point::new(5.5, 0.5));
+/// assert_eq!(map.segment_clear(a, b), segment_is_clear(&g, a, b, 0.25));
+/// assert!(!map.segment_clear(Point::new(0.5, 1.5), Point::new(5.5, 1.5)));
+/// ```
+pub struct ClearanceMap<'a> {
     grid: &'a Grid,
     r: f64,
+    /// The clearance is finite and non-negative; when it is not, no segment is clear
+    /// (as with [`segment_is_clear`]).
+    well_posed: bool,
     /// Window radius, in cells, holding every obstacle square nearer than `r` to a
     /// cell.
     reach: i64,
@@ -142,11 +159,27 @@ pub(crate) struct ClearanceMap<'a> {
     /// stay in cache.
     col_bits: Vec<u64>,
     col_words: usize,
+    /// For each cell, the obstacle squares (row-major indices, ascending) that may come
+    /// within `r` of a point of it: `near[near_start[i]..near_start[i + 1]]`. Only
+    /// squares with a free 8-neighbour, and the cell's own square when it is an
+    /// obstacle; empty for safe cells. Both empty when the lists would be too large
+    /// (a clearance of many cells): then the whole window around the cell is measured.
+    near_start: Vec<u32>,
+    near: Vec<u32>,
 }
 
 impl<'a> ClearanceMap<'a> {
-    /// The map for clearance `r` (finite, non-negative) on `grid`.
-    pub(crate) fn new(grid: &'a Grid, r: f64) -> Self {
+    /// The map for clearance `r` metres on `grid`. `r` must be finite and
+    /// non-negative; otherwise no segment is clear, as with [`segment_is_clear`].
+    pub fn new(grid: &'a Grid, r: f64) -> Self {
+        Self::with_list_budget(grid, r, MAX_NEAR_ENTRIES)
+    }
+
+    /// [`Self::new`] with the near lists built only when they hold at most
+    /// `max_entries` entries (the tests exercise both ways of measuring).
+    pub(crate) fn with_list_budget(grid: &'a Grid, r: f64, max_entries: usize) -> Self {
+        let well_posed = r.is_finite() && r >= 0.0;
+        let r = if well_posed { r } else { 0.0 };
         let s = grid.cell_size();
         let reach = (r / s).ceil().clamp(0.0, 1e6) as i64 + 1;
         let (w, h) = (grid.width() as usize, grid.height() as usize);
@@ -225,9 +258,12 @@ impl<'a> ClearanceMap<'a> {
                 }
             }
         }
+        let (near_start, near) =
+            near_lists(grid, &safe, reach, need2, max_entries).unwrap_or_default();
         Self {
             grid,
             r,
+            well_posed,
             reach,
             safe,
             doomed,
@@ -235,16 +271,18 @@ impl<'a> ClearanceMap<'a> {
             row_words,
             col_bits,
             col_words,
+            near_start,
+            near,
         }
     }
 
     /// The grid.
-    pub(crate) fn grid(&self) -> &'a Grid {
+    pub fn grid(&self) -> &'a Grid {
         self.grid
     }
 
-    /// The clearance.
-    pub(crate) fn clearance(&self) -> f64 {
+    /// The clearance, metres (0 when the map was built with an ill-posed one).
+    pub fn clearance(&self) -> f64 {
         self.r
     }
 
@@ -266,8 +304,8 @@ impl<'a> ClearanceMap<'a> {
     /// for unsafe cells by one prefix count. Only unsafe cells are looked at: a doomed
     /// one the segment touches fails it, the others have the obstacles around them
     /// measured exactly against the whole segment.
-    pub(crate) fn segment_clear(&self, a: Point, b: Point) -> bool {
-        if !inside(self.grid, a) || !inside(self.grid, b) {
+    pub fn segment_clear(&self, a: Point, b: Point) -> bool {
+        if !self.well_posed || !inside(self.grid, a) || !inside(self.grid, b) {
             return false;
         }
         const EPS: f64 = 1e-9;
@@ -291,8 +329,12 @@ impl<'a> ClearanceMap<'a> {
         } else {
             (&self.col_bits, self.col_words)
         };
-        // The obstacle window last measured: neighbouring cells share most of theirs.
-        let mut done: Option<(i64, i64)> = None;
+        let seg = Measured::new(a, b, self.r, s);
+        let lists = !self.near_start.is_empty();
+        // The squares last measured (or the window last measured, without lists):
+        // neighbouring cells share most of theirs.
+        let mut done: &[u32] = &[];
+        let mut done_window: Option<(i64, i64)> = None;
         for v in lo..=hi {
             let (ul, ur) = if v1 == v0 {
                 (u0.min(u1), u0.max(u1))
@@ -324,24 +366,55 @@ impl<'a> ClearanceMap<'a> {
                         return false;
                     }
                 }
-                if !self.window_clear(a, b, x, y, done) {
-                    return false;
+                if lists {
+                    let near =
+                        &self.near[self.near_start[i] as usize..self.near_start[i + 1] as usize];
+                    if !self.near_clear(&seg, near, done) {
+                        return false;
+                    }
+                    done = near;
+                } else {
+                    if !self.window_clear(&seg, x, y, done_window) {
+                        return false;
+                    }
+                    done_window = Some((x, y));
                 }
-                done = Some((x, y));
             }
         }
         true
     }
 
+    /// Whether every square of `near` not also in `done` (both ascending) keeps the
+    /// clearance from the segment.
+    fn near_clear(&self, seg: &Measured, near: &[u32], done: &[u32]) -> bool {
+        let w = self.grid.width() as usize;
+        let s = self.grid.cell_size();
+        let mut k = 0;
+        for &q in near {
+            while k < done.len() && done[k] < q {
+                k += 1;
+            }
+            if k < done.len() && done[k] == q {
+                continue;
+            }
+            let (ox, oy) = ((q as usize % w) as f64, (q as usize / w) as f64);
+            let lo = Point::new(ox * s, oy * s);
+            if !seg.keeps_clear_of(lo, s) {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+impl ClearanceMap<'_> {
     /// Whether every obstacle square in the window around cell `(x, y)` (less the
-    /// window around `done`, already measured) keeps the clearance from segment `ab`.
-    fn window_clear(&self, a: Point, b: Point, x: i64, y: i64, done: Option<(i64, i64)>) -> bool {
+    /// window around `done`, already measured) keeps the clearance from the segment.
+    fn window_clear(&self, seg: &Measured, x: i64, y: i64, done: Option<(i64, i64)>) -> bool {
         let (w, h) = (self.grid.width() as i64, self.grid.height() as i64);
         let s = self.grid.cell_size();
         let occupancy = self.grid.occupancy();
-        let r = self.r;
         let k = self.reach;
-        let far = r + s * std::f64::consts::FRAC_1_SQRT_2 * (1.0 + 1e-9) + 1e-9 * s;
         for oy in (y - k).max(0)..=(y + k).min(h - 1) {
             for ox in (x - k).max(0)..=(x + k).min(w - 1) {
                 if let Some((px, py)) = done
@@ -353,27 +426,150 @@ impl<'a> ClearanceMap<'a> {
                 if occupancy[(oy * w + ox) as usize] != 0 {
                     continue;
                 }
-                // As in `segment_is_clear`: a square whose centre is nearer than r is
-                // nearer than r, one whose centre is far enough is clear, and only the
-                // band between needs the exact distance.
-                let lo = Point::new(ox as f64 * s, oy as f64 * s);
-                let centre = Point::new(lo.x + 0.5 * s, lo.y + 0.5 * s);
-                let dc = point_segment_distance(centre, a, b);
-                if dc < r {
-                    return false;
-                }
-                if dc >= far {
-                    continue;
-                }
-                let hi = Point::new(lo.x + s, lo.y + s);
-                let d = segment_box_distance(a, b, lo, hi);
-                if d < r || d <= 0.0 {
+                if !seg.keeps_clear_of(Point::new(ox as f64 * s, oy as f64 * s), s) {
                     return false;
                 }
             }
         }
         true
     }
+}
+
+/// Most entries the near lists of a [`ClearanceMap`] may hold (16 MB of them).
+const MAX_NEAR_ENTRIES: usize = 4 << 20;
+
+/// A segment prepared for measuring against many obstacle squares.
+struct Measured {
+    a: Point,
+    b: Point,
+    ab: crate::geometry::Vector,
+    len2: f64,
+    r: f64,
+    r2: f64,
+    far2: f64,
+}
+
+impl Measured {
+    fn new(a: Point, b: Point, r: f64, s: f64) -> Self {
+        let ab = b - a;
+        // A square whose centre is at least `far` away is at least r away.
+        let far = r + s * std::f64::consts::FRAC_1_SQRT_2 * (1.0 + 1e-9) + 1e-9 * s;
+        Self {
+            a,
+            b,
+            ab,
+            len2: ab.norm_squared(),
+            r,
+            r2: r * r,
+            far2: far * far,
+        }
+    }
+
+    /// Whether the square `[lo, lo + s]` keeps the clearance (and is not touched).
+    ///
+    /// As in `segment_is_clear`: a square whose centre is nearer than r is nearer than
+    /// r, one whose centre is far enough is clear, and only the band between needs the
+    /// exact distance. Both shortcuts hold with margins of about half a cell, so
+    /// comparing squares instead of distances cannot change a verdict.
+    #[inline]
+    fn keeps_clear_of(&self, lo: Point, s: f64) -> bool {
+        let centre = Point::new(lo.x + 0.5 * s, lo.y + 0.5 * s);
+        let t = if self.len2 > 0.0 {
+            ((centre - self.a).dot(&self.ab) / self.len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let dc2 = (centre - (self.a + self.ab * t)).norm_squared();
+        if dc2 < self.r2 {
+            return false;
+        }
+        if dc2 >= self.far2 {
+            return true;
+        }
+        let hi = Point::new(lo.x + s, lo.y + s);
+        let d = segment_box_distance(self.a, self.b, lo, hi);
+        !(d < self.r || d <= 0.0)
+    }
+}
+
+/// The near lists of [`ClearanceMap`] in compressed rows: for every unsafe cell, the
+/// obstacle squares whose gap to it (in whole cells, per axis `max(|d| - 1, 0)`) is
+/// under `need` cells (`need2` squared), or zero. A square counts when one of its
+/// 8-neighbours inside the grid is free: the point of the obstacles nearest to a free
+/// point lies on the boundary of their union, and every boundary point lies on such
+/// a square. An obstacle cell also lists its own square, for segments that never
+/// leave the obstacles. Squares are taken in index order, so every list ascends.
+/// `None` when the lists could hold more than `max_entries`.
+fn near_lists(
+    grid: &Grid,
+    safe: &[bool],
+    reach: i64,
+    need2: f64,
+    max_entries: usize,
+) -> Option<(Vec<u32>, Vec<u32>)> {
+    let (w, h) = (grid.width() as i64, grid.height() as i64);
+    let occupancy = grid.occupancy();
+    let obstacle =
+        |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && occupancy[(y * w + x) as usize] == 0;
+    let free = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && !obstacle(x, y);
+    let mut offsets = Vec::new();
+    for dy in -reach..=reach {
+        for dx in -reach..=reach {
+            let (gx, gy) = ((dx.abs() - 1).max(0), (dy.abs() - 1).max(0));
+            let g2 = (gx * gx + gy * gy) as f64;
+            if g2 == 0.0 || g2 < need2 {
+                offsets.push((dx, dy));
+            }
+        }
+    }
+    let cells = (w * h) as usize;
+    let boundary: Vec<bool> = (0..cells as i64)
+        .map(|q| {
+            let (ox, oy) = (q % w, q / w);
+            obstacle(ox, oy) && (-1..=1).any(|dy| (-1..=1).any(|dx| free(ox + dx, oy + dy)))
+        })
+        .collect();
+    let squares = boundary.iter().filter(|b| **b).count();
+    if squares.saturating_mul(offsets.len()) > max_entries || cells >= u32::MAX as usize {
+        return None;
+    }
+    let mut count = vec![0u32; cells + 1];
+    // Visits (square, cell) pairs in square order.
+    let visit = |f: &mut dyn FnMut(usize, usize)| {
+        for oy in 0..h {
+            for ox in 0..w {
+                if !obstacle(ox, oy) {
+                    continue;
+                }
+                let q = (oy * w + ox) as usize;
+                if !boundary[q] {
+                    f(q, q);
+                    continue;
+                }
+                for &(dx, dy) in &offsets {
+                    let (x, y) = (ox + dx, oy + dy);
+                    if x < 0 || y < 0 || x >= w || y >= h {
+                        continue;
+                    }
+                    let i = (y * w + x) as usize;
+                    if !safe[i] {
+                        f(q, i);
+                    }
+                }
+            }
+        }
+    };
+    visit(&mut |_, i| count[i + 1] += 1);
+    for i in 0..cells {
+        count[i + 1] += count[i];
+    }
+    let mut near = vec![0u32; count[cells] as usize];
+    let mut next = count.clone();
+    visit(&mut |q, i| {
+        near[next[i] as usize] = q as u32;
+        next[i] += 1;
+    });
+    Some((count, near))
 }
 
 /// Whether any bit `c0..=c1` is set in the bit row starting at word `base`.
@@ -476,6 +672,57 @@ mod tests {
     }
 
     #[test]
+    fn clearance_map_agrees_on_blocks_with_and_without_near_lists() {
+        // Blocks have interior squares the near lists leave out, and segments that
+        // never leave an obstacle; lattice points put segments exactly at r.
+        let mut seed = 21u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for round in 0..6 {
+            let s = [1.0, 0.7, 500.0][round % 3];
+            let mut g = Grid::new(30, 24, s).expect("grid");
+            for _ in 0..5 {
+                let (x0, y0) = ((rnd() * 26.0) as u32, (rnd() * 20.0) as u32);
+                let (bw, bh) = (2 + (rnd() * 6.0) as u32, 2 + (rnd() * 6.0) as u32);
+                for y in y0..(y0 + bh).min(24) {
+                    for x in x0..(x0 + bw).min(30) {
+                        g.set_obstacle(Cell::new(x, y), true);
+                    }
+                }
+            }
+            let (w, h) = g.extent_m();
+            for (k, r) in [0.0, 0.5, 1.0, 2.0, 2.5].into_iter().enumerate() {
+                let r = r * s;
+                let lists = ClearanceMap::new(&g, r);
+                let windows = ClearanceMap::with_list_budget(&g, r, 0);
+                assert!(!lists.near_start.is_empty() && windows.near_start.is_empty());
+                for j in 0..1500 {
+                    let snap = |v: f64| {
+                        if (j + k) % 3 == 0 {
+                            (v / (0.5 * s)).round() * 0.5 * s
+                        } else {
+                            v
+                        }
+                    };
+                    let a = Point::new(snap(rnd() * w), snap(rnd() * h));
+                    let b = if j % 5 == 0 {
+                        Point::new(snap(a.x + (rnd() - 0.5) * 3.0 * s), a.y)
+                    } else {
+                        Point::new(snap(rnd() * w), snap(rnd() * h))
+                    };
+                    let exact = segment_is_clear(&g, a, b, r);
+                    assert_eq!(lists.segment_clear(a, b), exact, "{a:?} -> {b:?}, r {r}");
+                    assert_eq!(windows.segment_clear(a, b), exact, "{a:?} -> {b:?}, r {r}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn leaving_the_grid_or_bad_clearance_is_not_clear() {
         let g = Grid::new(4, 4, 1.0).expect("grid");
         assert!(segment_is_clear(
@@ -502,5 +749,12 @@ mod tests {
             Point::new(1.5, 0.5),
             -1.0
         ));
+        for bad in [f64::NAN, -1.0, f64::INFINITY] {
+            let map = ClearanceMap::new(&g, bad);
+            assert!(!map.segment_clear(Point::new(0.5, 0.5), Point::new(1.5, 0.5)));
+        }
+        let map = ClearanceMap::new(&g, 0.0);
+        assert!(map.segment_clear(Point::new(0.5, 0.5), Point::new(1.5, 0.5)));
+        assert!(!map.segment_clear(Point::new(0.5, 0.5), Point::new(4.5, 0.5)));
     }
 }

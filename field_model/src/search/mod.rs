@@ -10,6 +10,8 @@
 //! - [`any_angle_path`]: the shortest polyline with a clearance, the reference route
 //!   quality is measured against; [`clearance_astar_path`] is the 8-connected path
 //!   over the same nodes it is never longer than.
+//! - [`segment_is_clear`]: the clearance rule those paths keep; [`ClearanceMap`] gives
+//!   the same verdicts fast for many segments on one grid.
 //!
 //! ```
 //! use field_model::{Cell, Grid, Point};
@@ -38,10 +40,11 @@ mod taut;
 mod theta_star;
 
 pub use any_angle::{
-    AnyAnglePath, GLOBAL_CORNER_LIMIT, any_angle_path, clearance_astar_path, is_clear_path,
+    AnyAnglePath, GLOBAL_CORNER_LIMIT, any_angle_path, any_angle_path_on, clearance_astar_path,
+    is_clear_path,
 };
 pub use astar::{GridPath, SearchStats, SearchWorkspace, astar};
-pub use clearance::{point_is_clear, segment_is_clear};
+pub use clearance::{ClearanceMap, point_is_clear, segment_is_clear};
 pub use cost::{CostModel, DistanceCost, octile_cells};
 pub use dijkstra::{GeodesicField, geodesic_distances};
 pub use taut::ARC_STEP_RAD;

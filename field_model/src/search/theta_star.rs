@@ -81,6 +81,8 @@ pub(crate) struct NodeGraph<'a> {
     goal_point: (i64, i64),
     start_links: Vec<u32>,
     goal_links: Vec<u32>,
+    /// Per lattice point: bit 0 when it is in `start_links`, bit 1 in `goal_links`.
+    link_flags: Vec<u8>,
 }
 
 impl<'a> NodeGraph<'a> {
@@ -120,10 +122,17 @@ impl<'a> NodeGraph<'a> {
             goal_point: (0, 0),
             start_links: Vec::new(),
             goal_links: Vec::new(),
+            link_flags: vec![0; nx * ny],
         };
         g.goal_point = g.nearest(goal);
         g.start_links = g.links(start);
         g.goal_links = g.links(goal);
+        for &j in &g.start_links {
+            g.link_flags[j as usize] |= 1;
+        }
+        for &j in &g.goal_links {
+            g.link_flags[j as usize] |= 2;
+        }
         g
     }
 
@@ -254,8 +263,9 @@ impl<'a> NodeGraph<'a> {
         a == b || self.map.segment_clear(self.point(a), self.point(b))
     }
 
-    /// The neighbours of `node` joined to it by an edge, with the edge length.
-    fn neighbours(&mut self, node: u32, out: &mut Vec<(u32, f64)>) {
+    /// The neighbours of `node` joined to it by an edge, with the edge length, less
+    /// the lattice neighbours `skip` marks (their edges are not checked).
+    fn neighbours(&mut self, node: u32, out: &mut Vec<(u32, f64)>, skip: Option<&[bool]>) {
         out.clear();
         let n = self.n() as u32;
         let here = self.point(node);
@@ -280,7 +290,7 @@ impl<'a> NodeGraph<'a> {
                 continue;
             }
             let j = ty as usize * self.nx + tx as usize;
-            if !self.valid(j) {
+            if skip.is_some_and(|s| s[j]) || !self.valid(j) {
                 continue;
             }
             let diagonal = dx != 0 && dy != 0;
@@ -299,10 +309,11 @@ impl<'a> NodeGraph<'a> {
                 out.push((j as u32, len));
             }
         }
-        if self.start_links.contains(&node) {
+        let flags = self.link_flags[node as usize];
+        if flags & 1 != 0 {
             out.push((n, (self.start - here).norm()));
         }
-        if self.goal_links.contains(&node) {
+        if flags & 2 != 0 {
             out.push((n + 1, (self.goal - here).norm()));
         }
     }
@@ -364,7 +375,7 @@ pub(crate) fn search(graph: &mut NodeGraph<'_>, mode: Mode) -> Option<Vec<Point>
         if mode == Mode::LazyThetaStar && !graph.clear(parent[s], node) {
             // SetVertex: the assumed sight line is blocked; fall back to the best
             // closed neighbour, which exists (the one that generated this node).
-            graph.neighbours(node, &mut nbrs);
+            graph.neighbours(node, &mut nbrs, None);
             let best = nbrs
                 .iter()
                 .filter(|(j, _)| closed[*j as usize])
@@ -378,7 +389,10 @@ pub(crate) fn search(graph: &mut NodeGraph<'_>, mode: Mode) -> Option<Vec<Point>
         if node == goal {
             return Some(reconstruct(graph, &parent, start, goal));
         }
-        graph.neighbours(node, &mut nbrs);
+        // A* never looks at closed neighbours, so their edges need no check; Lazy
+        // Theta* needs them for SetVertex later.
+        let skip = (mode == Mode::AStar).then_some(&closed[..]);
+        graph.neighbours(node, &mut nbrs, skip);
         for &(j, len) in &nbrs {
             let ju = j as usize;
             if closed[ju] {
