@@ -489,15 +489,7 @@ pub fn run(
                 route: p.route.iter().map(|&q| pt(q)).collect(),
                 critical_nodes: p.critical_nodes.clone(),
             };
-            let outs = agent.handle(AgentInput::Plan(plan));
-            emit(
-                &mut out,
-                &mut agent,
-                &outs,
-                t0,
-                &mut Emitted::default(),
-                &names,
-            )?;
+            handle(&mut out, &mut agent, AgentInput::Plan(plan), t0, &names)?;
         }
         let updates: Vec<u64> = inbox
             .field_updates
@@ -512,13 +504,11 @@ pub fn run(
                     .map(|c| (c, true))
                     .collect();
                 changes.extend(cells_of(&u.cleared, gw, gh).into_iter().map(|c| (c, false)));
-                let outs = agent.handle(AgentInput::KnownMap(changes));
-                emit(
+                handle(
                     &mut out,
                     &mut agent,
-                    &outs,
+                    AgentInput::KnownMap(changes),
                     t0,
-                    &mut Emitted::default(),
                     &names,
                 )?;
                 inbox.field_version_applied = v;
@@ -545,15 +535,7 @@ pub fn run(
                 })
                 .collect();
             if !peers.is_empty() {
-                let outs = agent.handle(AgentInput::Peers(peers));
-                emit(
-                    &mut out,
-                    &mut agent,
-                    &outs,
-                    t0,
-                    &mut Emitted::default(),
-                    &names,
-                )?;
+                handle(&mut out, &mut agent, AgentInput::Peers(peers), t0, &names)?;
             }
             for m in inbox.peers.values_mut() {
                 m.retain(|k, _| *k >= step.tick);
@@ -582,13 +564,11 @@ pub fn run(
             .filter_map(|(c, blocked)| blocked.then_some(c))
             .collect();
         if !soon.is_empty() {
-            let outs = agent.handle(AgentInput::Anticipated(soon));
-            emit(
+            handle(
                 &mut out,
                 &mut agent,
-                &outs,
+                AgentInput::Anticipated(soon),
                 t0,
-                &mut Emitted::default(),
                 &names,
             )?;
         }
@@ -897,9 +877,7 @@ impl EarlyReports {
             let Some(report) = report_input(&env, &self.names, self.grid) else {
                 continue;
             };
-            let outs = agent.handle(AgentInput::Report(report));
-            let mut e = Emitted::default();
-            emit(out, agent, &outs, t0, &mut e, &self.names)?;
+            let e = handle(out, agent, AgentInput::Report(report), t0, &self.names)?;
             if !self.acked.contains(&key) {
                 out.send(
                     t0,
@@ -926,6 +904,20 @@ impl EarlyReports {
         };
         Ok(())
     }
+}
+
+/// Hands `input` to the agent and publishes what it caused at `sim_s`.
+fn handle(
+    out: &mut Outbox,
+    agent: &mut Agent,
+    input: AgentInput,
+    sim_s: f64,
+    names: &[String],
+) -> Result<Emitted, RunError> {
+    let outs = agent.handle(input);
+    let mut e = Emitted::default();
+    emit(out, agent, &outs, sim_s, &mut e, names)?;
+    Ok(e)
 }
 
 /// What a batch of agent outputs led to.
