@@ -157,6 +157,21 @@ fn ega_beats_its_random_walks_and_the_plain_ga() {
     );
 }
 
+/// A paper-like map (seed `k`): G, G' at the 1 km margin, S and D.
+fn paper_map(k: u64) -> (Grid, Grid, Point, Point) {
+    let (g, s, d) = testbed::paper_like_map(k);
+    let gp = field_model::morphology::refine(
+        &g,
+        &RefineParams {
+            speck_radius_m: 0.0,
+            gap_radius_m: 0.0,
+            safety_margin_m: 1000.0,
+        },
+    )
+    .expect("G'");
+    (g, gp, s, d)
+}
+
 fn paper_setup<'a>(
     g: &'a Grid,
     gp: &'a Grid,
@@ -182,16 +197,7 @@ fn paper_setup<'a>(
 
 #[test]
 fn paper_map_route_meets_the_targets() {
-    let (g, s, d) = testbed::paper_like_map(1);
-    let gp = field_model::morphology::refine(
-        &g,
-        &RefineParams {
-            speck_radius_m: 0.0,
-            gap_radius_m: 0.0,
-            safety_margin_m: 1000.0,
-        },
-    )
-    .expect("G'");
+    let (g, gp, s, d) = paper_map(1);
     let (e, f) = (EnergyModel::default(), FuzzyFitness::default());
     let setup = paper_setup(&g, &gp, s, d, &e, &f);
     for seed_any_angle in [true, false] {
@@ -220,16 +226,7 @@ fn paper_map_route_meets_the_targets() {
 
 #[test]
 fn a_run_that_matches_the_reference_stops_at_the_bound_and_is_repeatable() {
-    let (g, s, d) = testbed::paper_like_map(2);
-    let gp = field_model::morphology::refine(
-        &g,
-        &RefineParams {
-            speck_radius_m: 0.0,
-            gap_radius_m: 0.0,
-            safety_margin_m: 1000.0,
-        },
-    )
-    .expect("G'");
+    let (g, gp, s, d) = paper_map(2);
     let (e, f) = (EnergyModel::default(), FuzzyFitness::default());
     let setup = paper_setup(&g, &gp, s, d, &e, &f);
     // The paper scenario's epsilon and K.

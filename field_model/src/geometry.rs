@@ -384,13 +384,7 @@ mod tests {
     #[test]
     fn supercover_matches_brute_force_on_random_segments() {
         let g = Grid::new(12, 9, 0.7).unwrap();
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::test_uniform(12345);
         for _ in 0..500 {
             let a = pt(rnd() * 8.4, rnd() * 6.3);
             let b = pt(rnd() * 8.4, rnd() * 6.3);
@@ -447,13 +441,7 @@ mod tests {
     #[test]
     fn clearance_matches_brute_force_on_random_segments() {
         let mut g = Grid::new(30, 20, 0.5).unwrap();
-        let mut seed = 99u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::test_uniform(99);
         for c in g.clone().cells() {
             if rnd() < 0.08 {
                 g.set_obstacle(c, true);

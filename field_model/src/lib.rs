@@ -33,6 +33,18 @@ pub mod morphology;
 pub mod search;
 pub mod shapes;
 
+/// Uniform samples in [0, 1) from a 64-bit LCG seeded with `seed`: the one
+/// reproducible stream the randomised cross-check tests share.
+#[cfg(test)]
+pub(crate) fn test_uniform(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 pub use error::FieldError;
 pub use geometry::{Point, Vector};
 pub use grid::{Cell, FREE, Grid, Layer, Layers, OBSTACLE};

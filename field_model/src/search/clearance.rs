@@ -595,13 +595,7 @@ mod tests {
     #[test]
     fn agrees_with_segment_clearance_on_random_segments() {
         let mut g = Grid::new(30, 20, 0.7).expect("grid");
-        let mut seed = 99u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::test_uniform(99);
         for _ in 0..60 {
             let c = Cell::new((rnd() * 30.0) as u32 % 30, (rnd() * 20.0) as u32 % 20);
             g.set_obstacle(c, true);
@@ -630,13 +624,7 @@ mod tests {
 
     #[test]
     fn clearance_map_agrees_with_segment_is_clear() {
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::test_uniform(7);
         for round in 0..8 {
             let s = [1.0, 0.7, 2.0, 0.5][round % 4];
             let mut g = Grid::new(25, 18, s).expect("grid");
@@ -675,13 +663,7 @@ mod tests {
     fn clearance_map_agrees_on_blocks_with_and_without_near_lists() {
         // Blocks have interior squares the near lists leave out, and segments that
         // never leave an obstacle; lattice points put segments exactly at r.
-        let mut seed = 21u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::test_uniform(21);
         for round in 0..6 {
             let s = [1.0, 0.7, 500.0][round % 3];
             let mut g = Grid::new(30, 24, s).expect("grid");
