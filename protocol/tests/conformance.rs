@@ -115,10 +115,15 @@ fn fleet(backend: &str, test: &str) -> FleetId {
 }
 
 /// Publishes probes on `topic` until `sub` receives one of them: the subscription
-/// is then connected to this publisher on this topic. Probes are `probe:<topic>`,
-/// which tests skip.
+/// is then connected to this publisher on this topic. Probes are
+/// `probe:<topic>:<call>`, unique per call, which tests skip: a probe left over
+/// from another publisher's sync on the same topic must not end this one, or a
+/// burst could start before iceoryx2 has attached this publisher's receiver (it
+/// drops what overflows a queue nobody has attached to yet).
 fn sync(publisher: &dyn Transport, sub: &Subscription, topic: &Topic) {
-    let probe = format!("probe:{topic}").into_bytes();
+    static CALLS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let probe = format!("probe:{topic}:{call}").into_bytes();
     let deadline = Instant::now() + WAIT;
     while Instant::now() < deadline {
         publisher.publish(topic, &probe).expect("probe publishes");

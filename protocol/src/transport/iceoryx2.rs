@@ -24,7 +24,11 @@
 //!
 //! Publishers retry while a subscriber's queue is full (nothing dropped), for at
 //! most [`IceoryxOptions::block_timeout`]; past that the sample is discarded for
-//! that one subscriber (a frozen process must not stall the fleet).
+//! that one subscriber (a frozen process must not stall the fleet). A subscriber
+//! attaches to a new publisher port at its next receive (within one 50 ms tick;
+//! the port's creation wakes it at once); until then iceoryx2 does not block on
+//! it and drops what overflows its queue. Agents and the coordinator advertise
+//! their topics at start-up, so no burst goes out on a port that is still new.
 //! All processes of one prefix must use the same queue and history sizes.
 
 use std::collections::{HashMap, HashSet};
