@@ -444,6 +444,10 @@ pub struct Agent {
     state: AgentState,
     plan: Option<FlightPlan>,
     tracked: BTreeMap<ObstacleSource, TrackedObstacle>,
+    /// When `tracked` last changed (or its predictions moved on) without the
+    /// planner's moving layer following: the layer is rebuilt from this instant only
+    /// when the planner next needs it (see [`Agent::sync_moving`]).
+    moving_stale_since: Option<f64>,
     covered: Vec<u64>,
     pending_covered: Vec<Cell>,
     coverage_since_s: f64,
@@ -511,6 +515,7 @@ impl Agent {
             state: AgentState::Idle,
             plan: None,
             tracked: BTreeMap::new(),
+            moving_stale_since: None,
             covered: vec![0; n.div_ceil(64)],
             pending_covered: Vec::new(),
             coverage_since_s: 0.0,
@@ -542,7 +547,8 @@ impl Agent {
         &self.config
     }
 
-    /// The local planner and its map.
+    /// The local planner and its map. Its moving-obstacle layer is brought up to
+    /// date when the agent plans, so between plans it may lag the tracked obstacles.
     pub fn planner(&self) -> &IdStar {
         &self.planner
     }
@@ -739,6 +745,7 @@ impl Agent {
     // ----- plans -----
 
     fn set_plan(&mut self, plan: RoutePlan, out: &mut Vec<AgentOutput>) {
+        self.sync_moving();
         let mut pts: Vec<Point> = if plan.critical_nodes.is_empty() {
             plan.route.clone()
         } else {
@@ -925,9 +932,22 @@ impl Agent {
         self.tracked.retain(|_, t| now - t.observed_s <= max_age);
     }
 
+    /// The tracked obstacles changed (or time moved their predictions): the planner's
+    /// moving layer is due at this instant.
     fn refresh_moving(&mut self) {
-        let list: Vec<TrackedObstacle> = self.tracked.values().cloned().collect();
-        self.planner.set_moving(list, self.time_s);
+        self.moving_stale_since = Some(self.time_s);
+    }
+
+    /// Brings the planner's moving layer up to date, predicted from the instant it
+    /// fell due. Only the planner's searches and leg checks read that layer, and
+    /// rebuilding it at every peer update and sensing was most of an agent's CPU.
+    /// The layer equals the one an eager rebuild would have left: every change of
+    /// `tracked` calls [`Agent::refresh_moving`].
+    fn sync_moving(&mut self) {
+        if let Some(t) = self.moving_stale_since.take() {
+            let list: Vec<TrackedObstacle> = self.tracked.values().cloned().collect();
+            self.planner.set_moving(list, t);
+        }
     }
 
     /// Static changes into the map, then a check of the trajectory near them.
@@ -1466,6 +1486,7 @@ impl Agent {
         out: &mut Vec<AgentOutput>,
         depth: usize,
     ) {
+        self.sync_moving();
         let Some(plan) = self.plan.as_ref() else {
             return;
         };
