@@ -308,6 +308,29 @@ pub struct Latency {
     pub direct_ms: Option<Stats>,
     /// Applications that arrived through a coordinator field update.
     pub via_field_update_ms: Option<Stats>,
+    /// The slowest applications, slowest first (at most [`SLOWEST_APPLICATIONS`]):
+    /// what the p99 is made of.
+    pub slowest: Vec<Application>,
+}
+
+/// How many of the slowest applications [`Latency::slowest`] keeps.
+pub const SLOWEST_APPLICATIONS: usize = 8;
+
+/// One agent's application of one obstacle report.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Application {
+    /// The report, as `sender#seq`.
+    pub report: String,
+    /// Simulated time the report was sent at, seconds.
+    pub report_sim_s: f64,
+    /// The agent that applied it.
+    pub applied_by: String,
+    /// Report header wall time to the ReportApplied header wall time, milliseconds.
+    pub ms: f64,
+    /// Whether applying it made the agent replan.
+    pub replanned: bool,
+    /// Whether it came through a coordinator field update.
+    pub via_field_update: bool,
 }
 
 /// Everything `agrifleet inspect` reports.
@@ -368,13 +391,11 @@ fn phase_name(p: &MissionPhase) -> (String, Option<String>) {
 
 /// Computes the sensed -> applied latency figures of a log.
 pub fn latency(messages: &[LogMessage]) -> Latency {
-    let mut reports: BTreeMap<MessageRef, u64> = BTreeMap::new();
+    let mut reports: BTreeMap<MessageRef, (u64, f64)> = BTreeMap::new();
     for m in messages {
         if let Body::ObstacleReport(_) = &m.envelope.body {
-            reports.insert(
-                MessageRef::to(&m.envelope.header),
-                m.envelope.header.wall_time_ns,
-            );
+            let h = &m.envelope.header;
+            reports.insert(MessageRef::to(h), (h.wall_time_ns, h.sim_time_s));
         }
     }
     let mut out = Latency {
@@ -383,11 +404,12 @@ pub fn latency(messages: &[LogMessage]) -> Latency {
     };
     let (mut all, mut direct, mut via) = (Vec::new(), Vec::new(), Vec::new());
     let mut applied: BTreeSet<&MessageRef> = BTreeSet::new();
+    let mut each: Vec<Application> = Vec::new();
     for m in messages {
         let Body::ReportApplied(a) = &m.envelope.body else {
             continue;
         };
-        let Some((key, &sent)) = reports.get_key_value(&a.report) else {
+        let Some((key, &(sent, sent_sim_s))) = reports.get_key_value(&a.report) else {
             out.unmatched_applications += 1;
             continue;
         };
@@ -397,6 +419,14 @@ pub fn latency(messages: &[LogMessage]) -> Latency {
             out.replanned += 1;
         }
         let ms = (m.envelope.header.wall_time_ns as f64 - sent as f64) / 1e6;
+        each.push(Application {
+            report: format!("{}#{}", key.sender, key.seq),
+            report_sim_s: sent_sim_s,
+            applied_by: m.envelope.header.sender.clone(),
+            ms,
+            replanned: a.replanned,
+            via_field_update: a.via_field_version.is_some(),
+        });
         all.push(ms);
         if a.via_field_version.is_some() {
             via.push(ms);
@@ -408,6 +438,9 @@ pub fn latency(messages: &[LogMessage]) -> Latency {
     out.all_ms = percentile_stats(&all);
     out.direct_ms = percentile_stats(&direct);
     out.via_field_update_ms = percentile_stats(&via);
+    each.sort_by(|a, b| b.ms.total_cmp(&a.ms));
+    each.truncate(SLOWEST_APPLICATIONS);
+    out.slowest = each;
     out
 }
 
@@ -619,6 +652,25 @@ pub fn latency_text(l: &Latency) -> String {
         "  via a field update   {}",
         stats_text(&l.via_field_update_ms)
     );
+    if !l.slowest.is_empty() {
+        let _ = writeln!(s, "  slowest applications:");
+        for a in &l.slowest {
+            let _ = writeln!(
+                s,
+                "    {:>8.2} ms  {} (sent at t = {:.2} s) applied by {}{}{}",
+                a.ms,
+                a.report,
+                a.report_sim_s,
+                a.applied_by,
+                if a.replanned { ", replanned" } else { "" },
+                if a.via_field_update {
+                    ", via a field update"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
     s
 }
 
@@ -1119,4 +1171,68 @@ pub fn render_svg(log: &LoadedLog, width_px: f64) -> String {
     );
     out.push_str("</svg>\n");
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use protocol::msg::{ObstacleMotion, ObstacleReport, Region, ReportApplied, Stamper};
+    use protocol::topic::FleetId;
+
+    fn logged(envelope: protocol::msg::Envelope) -> LogMessage {
+        LogMessage {
+            topic: String::new(),
+            log_time_ns: envelope.header.wall_time_ns,
+            publish_time_ns: envelope.header.wall_time_ns,
+            payload: Vec::new(),
+            envelope,
+        }
+    }
+
+    #[test]
+    fn latency_lists_the_slowest_applications_first() {
+        let fleet = FleetId::new("t").expect("valid");
+        let mut reporter = Stamper::new(&fleet, "uav-0").expect("valid");
+        let report = reporter.stamp_at(
+            12.5,
+            1_000_000_000,
+            ObstacleReport {
+                reporter: 0,
+                added: Region::new(),
+                cleared: Region::new(),
+                sensed_sim_s: 12.4,
+                motion: ObstacleMotion::Static,
+            },
+        );
+        let to = MessageRef::to(&report.header);
+        let mut messages = vec![logged(report)];
+        for (uav, delay_ms, replanned) in [(1, 2.0, false), (2, 7.5, true), (3, 0.5, false)] {
+            let mut s = Stamper::new(&fleet, &format!("uav-{uav}")).expect("valid");
+            messages.push(logged(s.stamp_at(
+                12.5,
+                1_000_000_000 + (delay_ms * 1e6) as u64,
+                ReportApplied {
+                    uav,
+                    report: to.clone(),
+                    via_field_version: None,
+                    replanned,
+                },
+            )));
+        }
+        let l = latency(&messages);
+        assert_eq!((l.reports, l.applications, l.replanned), (1, 3, 1));
+        let order: Vec<(&str, f64)> = l
+            .slowest
+            .iter()
+            .map(|a| (a.applied_by.as_str(), a.ms))
+            .collect();
+        assert_eq!(order, vec![("uav-2", 7.5), ("uav-1", 2.0), ("uav-3", 0.5)]);
+        assert_eq!(l.slowest[0].report, "uav-0#0");
+        assert!(l.slowest[0].replanned && !l.slowest[1].replanned);
+        assert_eq!(l.slowest[0].report_sim_s, 12.5);
+        assert!(
+            latency_text(&l)
+                .contains("7.50 ms  uav-0#0 (sent at t = 12.50 s) applied by uav-2, replanned")
+        );
+    }
 }
