@@ -125,6 +125,10 @@ impl Transport for Remap {
         self.inner.subscribe(pattern)
     }
 
+    fn subscribe_many(&self, patterns: &[Pattern]) -> protocol::Result<Subscription> {
+        self.inner.subscribe_many(patterns)
+    }
+
     fn declare_token(&self, key: &Topic) -> protocol::Result<LivelinessToken> {
         self.inner.declare_token(key)
     }

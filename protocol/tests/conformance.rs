@@ -296,6 +296,62 @@ fn pattern_subscription(backend: &str) {
     }
 }
 
+/// One queue for an exact topic, a wildcard and a pattern overlapping it: every
+/// message once per pattern it matches, each pattern's order kept.
+fn many_patterns_one_queue(backend: &str) {
+    let fx = Fixture::new(backend, "mpat");
+    let fl = fleet(backend, "mpat");
+    let sub_side = fx.hub_or_endpoint();
+    let pub_side = fx.endpoint();
+    let clock = topic::clock(&fl);
+    let t1 = topic::telemetry(&fl, 1);
+    let t2 = topic::telemetry(&fl, 2);
+    let sub = sub_side
+        .subscribe_many(&[
+            clock.as_pattern(),
+            topic::all_telemetry(&fl),
+            t2.as_pattern(),
+        ])
+        .expect("subscribes");
+    assert!(
+        sub_side.subscribe_many(&[]).is_err(),
+        "no pattern, no queue"
+    );
+    for t in [&clock, &t1, &t2] {
+        sync(pub_side.as_ref(), &sub, t);
+    }
+    for i in 0..10 {
+        for (k, t) in [&clock, &t1, &t2].into_iter().enumerate() {
+            pub_side
+                .publish(t, &numbered(k as u32 * 100 + i, 8))
+                .expect("publishes");
+        }
+    }
+    // t2 matches two patterns: 10 + 10 + 2 x 10.
+    let got = receive(&sub, 40);
+    for (t, copies) in [(&clock, 1), (&t1, 1), (&t2, 2)] {
+        let ids: Vec<u32> = got
+            .iter()
+            .filter(|(topic, _)| topic == t.as_str())
+            .map(|(_, p)| index_of(p) % 100)
+            .collect();
+        assert_eq!(ids.len(), 10 * copies, "{t}: {ids:?}");
+        let mut each = ids.clone();
+        each.sort_unstable();
+        each.dedup();
+        assert_eq!(each, (0..10).collect::<Vec<_>>(), "{t}");
+        // Within one pattern's copies the order is kept: the first occurrence of
+        // each index comes in order.
+        let mut firsts: Vec<u32> = Vec::new();
+        for i in &ids {
+            if !firsts.contains(i) {
+                firsts.push(*i);
+            }
+        }
+        assert_eq!(firsts, (0..10).collect::<Vec<_>>(), "{t} out of order");
+    }
+}
+
 fn large_payload(backend: &str) {
     let fx = Fixture::new(backend, "large");
     let fl = fleet(backend, "large");
@@ -595,6 +651,10 @@ macro_rules! suite {
             #[test]
             fn empty_and_odd_sized_payloads() {
                 super::empty_and_odd_sized_payloads(stringify!($backend));
+            }
+            #[test]
+            fn many_patterns_one_queue() {
+                super::many_patterns_one_queue(stringify!($backend));
             }
             #[test]
             fn many_publishers() {

@@ -9,11 +9,12 @@
 //!   [`IceoryxOptions::initial_slice_len`]), copies the payload in and sends it: one
 //!   copy on each side, none in between;
 //! - a pattern subscription runs a thread that opens the services matching the
-//!   pattern and waits on all their events in one `WaitSet`; a helper thread lists
-//!   the services (slow: it reads every service's files) so that receiving never
-//!   waits for a listing. New services are announced on the control event service
-//!   `agrifleet-control`, so discovery is immediate, with a periodic re-scan as a
-//!   fallback; every service keeps a short history ([`IceoryxOptions::history`])
+//!   pattern and waits on all their events in one `WaitSet`; one directory thread
+//!   per transport lists the services for all its subscriptions (slow: it reads
+//!   every service's files) so that receiving never waits for a listing. New
+//!   services are announced on the control event service `agrifleet-control`, so
+//!   discovery is immediate (a burst of announcements makes one listing), with a
+//!   periodic re-scan as a fallback; every service keeps a short history ([`IceoryxOptions::history`])
 //!   that a subscriber joining late receives, which covers what was published
 //!   before discovery caught up;
 //! - a liveliness token is an iceoryx2 node named by the token key; a watch polls
@@ -71,6 +72,10 @@ const SERVICE_CREATED: EventId = EventId::new(1);
 const SUBSCRIBER_JOINED: EventId = EventId::new(2);
 /// Control event: wake up and check the stop flags.
 const WAKE: EventId = EventId::new(3);
+/// The largest event id of every event service (topics notify with id 0). A
+/// listener's every `try_wait` visits one counter per id up to it, and iceoryx2's
+/// default of 255 made those visits a fifth of a fleet's CPU.
+const MAX_EVENT_ID: usize = 3;
 
 /// Tick of the background threads: how often they check their stop flag when
 /// nothing else wakes them.
@@ -118,7 +123,7 @@ impl Default for IceoryxOptions {
             subscriber_buffer: 16,
             history: 8,
             initial_slice_len: 4096,
-            discovery_interval: Duration::from_secs(2),
+            discovery_interval: Duration::from_secs(10),
             liveliness_poll: Duration::from_millis(200),
             block_timeout: Duration::from_secs(10),
         }
@@ -251,6 +256,7 @@ fn open_event(
             .max_notifiers(max_notifiers)
             .max_listeners(max_listeners)
             .max_nodes(max_nodes)
+            .event_id_max_value(MAX_EVENT_ID)
             .open_or_create()
             .map_err(|e| err(format!("open or create event service {name}"), e))
     };
@@ -283,6 +289,8 @@ struct Inner {
     publishers: Mutex<HashMap<String, Arc<TopicPublisher>>>,
     control_notifier: Notifier<Svc>,
     _control: EventService<Svc>,
+    /// Lists the services for every pattern subscription of this transport.
+    directory: Directory,
     stop: AtomicBool,
 }
 
@@ -342,7 +350,7 @@ impl Inner {
     }
 }
 
-/// A transport over one iceoryx2 node (plus one node per subscription thread and
+/// A transport over one iceoryx2 node, which its subscriptions share (plus one node
 /// per liveliness token).
 pub struct IceoryxTransport {
     inner: Arc<Inner>,
@@ -381,6 +389,7 @@ impl IceoryxTransport {
             .listener_builder()
             .create()
             .map_err(|e| err("create the control listener", e))?;
+        let directory = Directory::start(&config, options.discovery_interval)?;
         let inner = Arc::new(Inner {
             options: options.clone(),
             config,
@@ -388,6 +397,7 @@ impl IceoryxTransport {
             publishers: Mutex::new(HashMap::new()),
             control_notifier,
             _control: control,
+            directory,
             stop: AtomicBool::new(false),
         });
         let weak = Arc::downgrade(&inner);
@@ -465,16 +475,49 @@ fn maintenance_loop(inner: std::sync::Weak<Inner>, listener: Listener<Svc>) {
 /// One topic a subscription thread is connected to.
 struct Connected {
     topic: String,
+    /// How many of the subscription's patterns the topic matches: each sample is
+    /// delivered that many times, as separate subscriptions would.
+    copies: usize,
     subscriber: SliceSubscriber,
     listener: Listener<Svc>,
     _event: EventService<Svc>,
     _service: PubSubService<Svc, [u8], ()>,
 }
 
+/// The patterns of one subscription; a topic may match several.
+#[derive(Clone, Debug)]
+struct Patterns(Vec<Pattern>);
+
+impl Patterns {
+    /// How many of the patterns `name` matches.
+    fn matches(&self, name: &str) -> usize {
+        self.0.iter().filter(|p| p.matches(name)).count()
+    }
+
+    /// Whether every pattern names one topic (no listing needed).
+    fn all_exact(&self) -> bool {
+        self.0.iter().all(Pattern::is_exact)
+    }
+}
+
+impl std::fmt::Display for Patterns {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (i, p) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str(", ")?;
+            }
+            write!(f, "{p}")?;
+        }
+        Ok(())
+    }
+}
+
 struct SubscriptionThread {
-    pattern: Pattern,
+    patterns: Patterns,
     options: IceoryxOptions,
-    node: Node<Svc>,
+    /// The transport: its node opens the services (one node per transport keeps
+    /// the node list, which every liveliness poll reads, short).
+    inner: Arc<Inner>,
     control_listener: Listener<Svc>,
     control_notifier: Notifier<Svc>,
     _control: EventService<Svc>,
@@ -486,14 +529,12 @@ struct SubscriptionThread {
 
 impl SubscriptionThread {
     fn start(
-        config: &Config,
-        options: &IceoryxOptions,
-        pattern: &Pattern,
+        inner: Arc<Inner>,
+        patterns: Patterns,
         tx: Sender<Delivery>,
         stop: Arc<AtomicBool>,
     ) -> Result<Self> {
-        let node = create_node(config, "agrifleet-subscription")?;
-        let control = open_control(&node)?;
+        let control = open_control(&lock(&inner.node))?;
         let control_listener = control
             .listener_builder()
             .create()
@@ -503,9 +544,9 @@ impl SubscriptionThread {
             .create()
             .map_err(|e| err("create a control notifier", e))?;
         let mut s = SubscriptionThread {
-            pattern: pattern.clone(),
-            options: options.clone(),
-            node,
+            patterns,
+            options: inner.options.clone(),
+            inner,
             control_listener,
             control_notifier,
             _control: control,
@@ -514,12 +555,19 @@ impl SubscriptionThread {
             tx,
             stop,
         };
-        let initial = match pattern.as_topic() {
-            Some(topic) => vec![topic.as_str().to_owned()],
-            None => s.discover()?,
-        };
+        let mut initial: Vec<String> = s
+            .patterns
+            .0
+            .iter()
+            .filter_map(|p| p.as_topic().map(|t| t.as_str().to_owned()))
+            .collect();
+        if !s.patterns.all_exact() {
+            initial.extend(s.discover()?);
+        }
         for name in initial {
-            s.connect(&name)?;
+            if !s.known.contains(&name) {
+                s.connect(&name)?;
+            }
         }
         Ok(s)
     }
@@ -527,32 +575,36 @@ impl SubscriptionThread {
     /// Names of pub-sub services matching the pattern not yet connected.
     fn discover(&self) -> Result<Vec<String>> {
         let mut found = Vec::new();
-        <Svc as ::iceoryx2::service::Service>::list(self.node.config(), |details| {
+        <Svc as ::iceoryx2::service::Service>::list(&self.inner.config, |details| {
             let name = details.static_details.name().as_str();
             if matches!(
                 details.static_details.messaging_pattern(),
                 StaticPattern::PublishSubscribe(_)
-            ) && self.pattern.matches(name)
+            ) && self.patterns.matches(name) > 0
                 && !self.known.contains(name)
             {
                 found.push(name.to_owned());
             }
             CallbackProgression::Continue
         })
-        .map_err(|e| err(format!("list services for {}", self.pattern), e))?;
+        .map_err(|e| err(format!("list services for {}", self.patterns), e))?;
         Ok(found)
     }
 
     fn connect(&mut self, name: &str) -> Result<()> {
         let o = &self.options;
-        let service = open_pubsub(&self.node, o, name)?;
-        let event = open_event(
-            &self.node,
-            name,
-            o.max_publishers + 1,
-            o.max_subscribers,
-            o.max_nodes,
-        )?;
+        let (service, event) = {
+            let node = lock(&self.inner.node);
+            let service = open_pubsub(&node, o, name)?;
+            let event = open_event(
+                &node,
+                name,
+                o.max_publishers + 1,
+                o.max_subscribers,
+                o.max_nodes,
+            )?;
+            (service, event)
+        };
         let subscriber = service
             .subscriber_builder()
             .buffer_size(o.subscriber_buffer)
@@ -565,6 +617,7 @@ impl SubscriptionThread {
         self.known.insert(name.to_owned());
         self.connected.push(Connected {
             topic: name.to_owned(),
+            copies: self.patterns.matches(name).max(1),
             subscriber,
             listener,
             _event: event,
@@ -588,6 +641,11 @@ impl SubscriptionThread {
                             payload: sample.payload().to_vec(),
                         };
                         drop(sample);
+                        for _ in 1..c.copies {
+                            if self.tx.send(d.clone()).is_err() {
+                                return false;
+                            }
+                        }
                         if self.tx.send(d).is_err() {
                             return false;
                         }
@@ -605,30 +663,16 @@ impl SubscriptionThread {
 
     fn run(mut self) {
         // Listing the services is slow (it reads every service's static config and
-        // node list), so a pattern subscription lists them on a helper thread and
+        // node list), so the transport's directory thread lists them and this one
         // keeps receiving meanwhile.
-        let discovery = if self.pattern.is_exact() {
-            None
-        } else {
-            match Discovery::start(
-                self.node.config(),
-                &self.pattern,
-                &self.known,
-                &self.options,
-            ) {
-                Ok(d) => Some(d),
-                Err(e) => {
-                    tracing::error!(pattern = %self.pattern, error = %e, "iceoryx2 subscription stopped");
-                    return;
-                }
-            }
-        };
+        let discovery = (!self.patterns.all_exact())
+            .then(|| self.inner.directory.watch(&self.patterns, &self.known));
         loop {
             let pending = match self.wait_for_new_services(discovery.as_ref()) {
                 Ok(Some(p)) => p,
                 Ok(None) => return,
                 Err(e) => {
-                    tracing::error!(pattern = %self.pattern, error = %e, "iceoryx2 subscription stopped");
+                    tracing::error!(patterns = %self.patterns, error = %e, "iceoryx2 subscription stopped");
                     return;
                 }
             };
@@ -729,72 +773,80 @@ fn take_notifications(listener: &Listener<Svc>, mut on_event: impl FnMut(EventId
     false
 }
 
-/// The helper thread of a pattern subscription that lists the services and
-/// reports those matching the pattern.
-struct Discovery {
-    shared: Arc<DiscoveryShared>,
+/// After a request to rescan, how long the directory waits for more requests
+/// before it lists: a fleet starting up creates dozens of services within a
+/// second, and each listing reads every service's static config.
+const RESCAN_DEBOUNCE: Duration = Duration::from_millis(25);
+
+/// One thread per transport that lists the services (slow: it reads every
+/// service's static config) and reports the new ones matching each pattern
+/// subscription of the transport: one listing serves them all.
+struct Directory {
+    shared: Arc<DirectoryShared>,
     handle: Option<JoinHandle<()>>,
 }
 
-#[derive(Default)]
-struct DiscoveryState {
+/// What one pattern subscription asked the directory for.
+struct Watcher {
+    patterns: Patterns,
     /// Names reported or connected already.
     known: HashSet<String>,
     /// Names found and not yet taken by the subscription thread.
     found: Vec<String>,
+}
+
+#[derive(Default)]
+struct DirectoryState {
+    watchers: HashMap<u64, Watcher>,
+    next_id: u64,
     rescan: bool,
     stop: bool,
 }
 
-struct DiscoveryShared {
-    state: Mutex<DiscoveryState>,
+struct DirectoryShared {
+    state: Mutex<DirectoryState>,
     wake: std::sync::Condvar,
 }
 
-impl Discovery {
-    fn start(
-        config: &Config,
-        pattern: &Pattern,
-        known: &HashSet<String>,
-        options: &IceoryxOptions,
-    ) -> Result<Self> {
-        let shared = Arc::new(DiscoveryShared {
-            state: Mutex::new(DiscoveryState {
-                known: known.clone(),
-                ..DiscoveryState::default()
-            }),
+impl Directory {
+    fn start(config: &Config, interval: Duration) -> Result<Self> {
+        let shared = Arc::new(DirectoryShared {
+            state: Mutex::new(DirectoryState::default()),
             wake: std::sync::Condvar::new(),
         });
         let thread_shared = shared.clone();
         let config = config.clone();
-        let pattern = pattern.clone();
-        let interval = options.discovery_interval;
         let handle = std::thread::Builder::new()
             .name("iox2-discovery".into())
-            .spawn(move || discovery_loop(&config, &pattern, interval, &thread_shared))
-            .map_err(|e| err("start a discovery thread", e))?;
-        Ok(Discovery {
+            .spawn(move || directory_loop(&config, interval, &thread_shared))
+            .map_err(|e| err("start the discovery thread", e))?;
+        Ok(Directory {
             shared,
             handle: Some(handle),
         })
     }
 
-    fn rescan_now(&self) {
-        lock(&self.shared.state).rescan = true;
-        self.shared.wake.notify_one();
-    }
-
-    fn take_found(&self) -> Vec<String> {
-        std::mem::take(&mut lock(&self.shared.state).found)
-    }
-
-    /// Makes a later scan report `name` again.
-    fn forget(&self, name: &str) {
-        lock(&self.shared.state).known.remove(name);
+    /// Registers a pattern subscription that already knows `known`.
+    fn watch(&self, patterns: &Patterns, known: &HashSet<String>) -> Discovery {
+        let mut state = lock(&self.shared.state);
+        let id = state.next_id;
+        state.next_id += 1;
+        state.watchers.insert(
+            id,
+            Watcher {
+                patterns: patterns.clone(),
+                known: known.clone(),
+                found: Vec::new(),
+            },
+        );
+        Discovery {
+            shared: self.shared.clone(),
+            id,
+        }
     }
 }
 
-impl Drop for Discovery {
+impl Drop for Directory {
     fn drop(&mut self) {
         lock(&self.shared.state).stop = true;
         self.shared.wake.notify_one();
@@ -804,15 +856,45 @@ impl Drop for Discovery {
     }
 }
 
-/// Lists the services every `interval`, or sooner when asked to.
-fn discovery_loop(
-    config: &Config,
-    pattern: &Pattern,
-    interval: Duration,
-    shared: &DiscoveryShared,
-) {
+/// A pattern subscription's registration with its transport's [`Directory`].
+struct Discovery {
+    shared: Arc<DirectoryShared>,
+    id: u64,
+}
+
+impl Discovery {
+    fn rescan_now(&self) {
+        lock(&self.shared.state).rescan = true;
+        self.shared.wake.notify_one();
+    }
+
+    fn take_found(&self) -> Vec<String> {
+        lock(&self.shared.state)
+            .watchers
+            .get_mut(&self.id)
+            .map(|w| std::mem::take(&mut w.found))
+            .unwrap_or_default()
+    }
+
+    /// Makes a later scan report `name` again.
+    fn forget(&self, name: &str) {
+        if let Some(w) = lock(&self.shared.state).watchers.get_mut(&self.id) {
+            w.known.remove(name);
+        }
+    }
+}
+
+impl Drop for Discovery {
+    fn drop(&mut self) {
+        lock(&self.shared.state).watchers.remove(&self.id);
+    }
+}
+
+/// Lists the services every `interval` while some subscription watches, or
+/// sooner (after [`RESCAN_DEBOUNCE`]) when asked to.
+fn directory_loop(config: &Config, interval: Duration, shared: &DirectoryShared) {
     loop {
-        let known = {
+        {
             let mut state = lock(&shared.state);
             let deadline = Instant::now() + interval;
             while !state.stop && !state.rescan {
@@ -829,31 +911,36 @@ fn discovery_loop(
             if state.stop {
                 return;
             }
+            if state.rescan {
+                // Let a burst of creations settle: one listing for all of them.
+                drop(state);
+                std::thread::sleep(RESCAN_DEBOUNCE);
+                state = lock(&shared.state);
+            }
             state.rescan = false;
-            state.known.clone()
-        };
+            if state.watchers.is_empty() {
+                continue;
+            }
+        }
         let mut names = Vec::new();
         let listed = <Svc as ::iceoryx2::service::Service>::list(config, |details| {
-            let name = details.static_details.name().as_str();
             if matches!(
                 details.static_details.messaging_pattern(),
                 StaticPattern::PublishSubscribe(_)
-            ) && pattern.matches(name)
-                && !known.contains(name)
-            {
-                names.push(name.to_owned());
+            ) {
+                names.push(details.static_details.name().as_str().to_owned());
             }
             CallbackProgression::Continue
         });
         if let Err(e) = listed {
-            tracing::warn!(pattern = %pattern, error = ?e, "iceoryx2: cannot list services");
+            tracing::warn!(error = ?e, "iceoryx2: cannot list services");
             continue;
         }
-        if !names.is_empty() {
-            let mut state = lock(&shared.state);
-            for name in names {
-                if state.known.insert(name.clone()) {
-                    state.found.push(name);
+        let mut state = lock(&shared.state);
+        for w in state.watchers.values_mut() {
+            for name in &names {
+                if w.patterns.matches(name) > 0 && w.known.insert(name.clone()) {
+                    w.found.push(name.clone());
                 }
             }
         }
@@ -982,18 +1069,28 @@ impl Transport for IceoryxTransport {
     }
 
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription> {
+        self.subscribe_many(std::slice::from_ref(pattern))
+    }
+
+    /// One subscription thread (and one `WaitSet`) for all the patterns.
+    fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
+        let Some(first) = patterns.first().cloned() else {
+            return Err(Error::InvalidOption {
+                option: "subscribe_many",
+                reason: "no pattern given".into(),
+            });
+        };
+        let patterns = Patterns(patterns.to_vec());
         let (tx, rx) = channel();
         let (ready_tx, ready_rx) = sync_channel::<Result<()>>(1);
         let stop = Arc::new(AtomicBool::new(false));
-        let config = self.inner.config.clone();
-        let options = self.inner.options.clone();
-        let thread_pattern = pattern.clone();
+        let inner = self.inner.clone();
+        let thread_patterns = patterns.clone();
         let thread_stop = stop.clone();
         let handle = std::thread::Builder::new()
             .name("iox2-subscription".into())
             .spawn(move || {
-                match SubscriptionThread::start(&config, &options, &thread_pattern, tx, thread_stop)
-                {
+                match SubscriptionThread::start(inner, thread_patterns, tx, thread_stop) {
                     Ok(s) => {
                         let _ = ready_tx.send(Ok(()));
                         s.run();
@@ -1006,7 +1103,7 @@ impl Transport for IceoryxTransport {
             .map_err(|e| err("start a subscription thread", e))?;
         let started = ready_rx.recv().map_err(|_| {
             err(
-                format!("subscribe to {pattern}"),
+                format!("subscribe to {patterns}"),
                 "the thread died while starting",
             )
         })?;
@@ -1016,7 +1113,7 @@ impl Transport for IceoryxTransport {
             inner: self.inner.clone(),
         };
         started?;
-        Ok(Subscription::new(pattern.clone(), rx, Box::new(guard)))
+        Ok(Subscription::new(first, rx, Box::new(guard)))
     }
 
     fn declare_token(&self, key: &Topic) -> Result<LivelinessToken> {

@@ -150,9 +150,14 @@ impl fmt::Debug for Subscription {
 }
 
 /// Subscribes to several patterns through one queue, so a loop can wait on all of
-/// them at once (a message on any wakes it). Order is kept per publisher within each
-/// pattern, as for a single subscription; across patterns it is arrival order.
+/// them at once (a message on any wakes it): [`Transport::subscribe_many`].
 pub fn subscribe_many(transport: &dyn Transport, patterns: &[Pattern]) -> Result<Subscription> {
+    transport.subscribe_many(patterns)
+}
+
+/// [`Transport::subscribe_many`] for any backend: one subscription per pattern and
+/// one thread per pattern forwarding into a shared queue.
+pub fn fan_in<T: Transport + ?Sized>(transport: &T, patterns: &[Pattern]) -> Result<Subscription> {
     let first = patterns.first().cloned().ok_or(Error::InvalidOption {
         option: "subscribe_many",
         reason: "no pattern given".into(),
@@ -192,7 +197,7 @@ pub fn subscribe_many(transport: &dyn Transport, patterns: &[Pattern]) -> Result
     ))
 }
 
-/// The forwarding threads of [`subscribe_many`]; stopped and joined on drop.
+/// The forwarding threads of [`fan_in`]; stopped and joined on drop.
 struct FanIn {
     stop: Arc<std::sync::atomic::AtomicBool>,
     threads: Vec<std::thread::JoinHandle<()>>,
@@ -295,6 +300,15 @@ pub trait Transport: Send + Sync {
     /// Subscribes to every topic matching `pattern`.
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription>;
 
+    /// Subscribes to several patterns through one queue, so a loop can wait on all
+    /// of them at once. Order is kept per publisher within each pattern, as for a
+    /// single subscription; across patterns it is arrival order. A topic matching
+    /// several patterns is delivered once per pattern it matches. Backends that can
+    /// serve the patterns from one receiver override [`fan_in`], the default.
+    fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
+        fan_in(self, patterns)
+    }
+
     /// Declares that this process will publish on `topic`, so subscribers can connect
     /// before the first message rather than on it. A backend that discovers topics by
     /// scanning (iceoryx2) would otherwise deliver a topic's first message only after
@@ -349,6 +363,9 @@ impl<T: Transport + ?Sized> Transport for Arc<T> {
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription> {
         (**self).subscribe(pattern)
     }
+    fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
+        (**self).subscribe_many(patterns)
+    }
     fn advertise(&self, topic: &Topic) -> Result<()> {
         (**self).advertise(topic)
     }
@@ -369,6 +386,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
     }
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription> {
         (**self).subscribe(pattern)
+    }
+    fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
+        (**self).subscribe_many(patterns)
     }
     fn advertise(&self, topic: &Topic) -> Result<()> {
         (**self).advertise(topic)

@@ -328,20 +328,37 @@ impl Transport for ZenohTransport {
     }
 
     fn subscribe(&self, pattern: &Pattern) -> Result<Subscription> {
+        self.subscribe_many(std::slice::from_ref(pattern))
+    }
+
+    /// One zenoh subscriber per pattern, all calling back into one queue: no
+    /// forwarding threads.
+    fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
+        let Some(first) = patterns.first().cloned() else {
+            return Err(Error::InvalidOption {
+                option: "subscribe_many",
+                reason: "no pattern given".into(),
+            });
+        };
         let (tx, rx) = channel();
-        let subscriber = self
-            .session
-            .declare_subscriber(pattern.as_str().to_owned())
-            .callback(move |sample| {
-                // A send fails only once the Subscription is dropped; nothing to do then.
-                let _ = tx.send(Delivery {
-                    topic: sample.key_expr().as_str().to_owned(),
-                    payload: sample.payload().to_bytes().into_owned(),
-                });
-            })
-            .wait()
-            .map_err(|e| Error::transport(BACKEND, format!("subscribe to {pattern}"), e))?;
-        Ok(Subscription::new(pattern.clone(), rx, Box::new(subscriber)))
+        let mut subscribers = Vec::with_capacity(patterns.len());
+        for pattern in patterns {
+            let tx = tx.clone();
+            let subscriber = self
+                .session
+                .declare_subscriber(pattern.as_str().to_owned())
+                .callback(move |sample| {
+                    // A send fails only once the Subscription is dropped; nothing to do then.
+                    let _ = tx.send(Delivery {
+                        topic: sample.key_expr().as_str().to_owned(),
+                        payload: sample.payload().to_bytes().into_owned(),
+                    });
+                })
+                .wait()
+                .map_err(|e| Error::transport(BACKEND, format!("subscribe to {pattern}"), e))?;
+            subscribers.push(subscriber);
+        }
+        Ok(Subscription::new(first, rx, Box::new(subscribers)))
     }
 
     fn declare_token(&self, key: &Topic) -> Result<LivelinessToken> {
