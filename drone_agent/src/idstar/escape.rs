@@ -99,10 +99,15 @@ pub fn escape_path(
     let slack = 0.5 * std::f64::consts::SQRT_2 * s;
     let v = q.speed_mps.max(1e-3);
     let arrival = |g: f64| q.now_s + q.start_delay_s + g / v;
-    let clear_at = |p: Point, t: f64| {
-        obstacles
-            .iter()
-            .all(|ob| predicted_distance(ob, s, p, t) >= ob.radius_m + slack)
+    // A step is clear when it ends outside every obstacle's radius, or, for an
+    // obstacle the UAV is already inside (two hovering UAVs that drifted within each
+    // other's separation radius), farther from it than where the step began: a UAV
+    // caught inside may only back out.
+    let step_clear = |from: Point, t_from: f64, to: Point, t_to: f64| {
+        obstacles.iter().all(|ob| {
+            let d = predicted_distance(ob, s, to, t_to);
+            d >= ob.radius_m + slack || d > predicted_distance(ob, s, from, t_from) + 1e-9
+        })
     };
     let holds =
         |p: Point, t: f64| goal_ok(p) && !threatened(obstacles, s, p, t, q.hold_s, q.step_s, slack);
@@ -170,7 +175,7 @@ pub fn escape_path(
                 continue;
             }
             let ni = grid.index(nc);
-            if ng < best[ni] && clear_at(np, arrival(ng)) {
+            if ng < best[ni] && step_clear(p, arrival(g), np, arrival(ng)) {
                 best[ni] = ng;
                 parent[ni] = ui;
                 heap.push(Reverse((ng.to_bits(), ni as u32)));
@@ -278,6 +283,38 @@ mod tests {
         )
         .unwrap();
         assert_eq!(path, vec![at]);
+    }
+
+    #[test]
+    fn a_uav_inside_a_hovering_peers_radius_backs_out() {
+        // 2 m cells, an 8 m separation radius and two hovering UAVs 5.35 m apart (as
+        // in scenario 05): every neighbouring cell is still inside the radius.
+        let g = Grid::new(40, 40, 2.0).unwrap();
+        let d = DistanceField::new(&g);
+        let peer = TrackedObstacle {
+            source: ObstacleSource::Uav(12),
+            observed_s: 0.0,
+            position: Point::new(40.0, 40.0),
+            velocity: Vector::new(0.0, 0.0),
+            cells: Vec::new(),
+            radius_m: 8.0,
+        };
+        let at = Point::new(45.35, 40.6);
+        let q = EscapeQuery {
+            static_clearance_m: 4.0,
+            ..query(at)
+        };
+        let path = escape_path(&g, &d, std::slice::from_ref(&peer), &q, &|_| false, &|_| {
+            true
+        })
+        .expect("backs out of the radius");
+        let dist: Vec<f64> = path.iter().map(|p| (*p - peer.position).norm()).collect();
+        assert!(
+            dist.windows(2).all(|w| w[1] > w[0]),
+            "only away from the peer: {dist:?}"
+        );
+        let end = *dist.last().unwrap();
+        assert!(end >= 8.0 + std::f64::consts::SQRT_2, "ends outside: {end}");
     }
 
     #[test]
