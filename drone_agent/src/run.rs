@@ -477,20 +477,11 @@ pub fn run(
         inbox.clocks.remove(&next_tick);
 
         // Apply in a fixed order: reports by reporter then sequence (most of them
-        // already applied while waiting, see `EarlyReports`), plan, field updates,
-        // peers.
+        // already applied while waiting, see `EarlyReports`), field updates, plan,
+        // peers. A plan is checked against the field it was made on: after a crop
+        // grows, the coordinator's new route keeps the margin from the now known
+        // block, which as a novel obstacle would need T' and fail the check.
         early.commit(&mut agent, &mut inbox, &step, &mut out, t0)?;
-        if let Some(p) = inbox.plan.take()
-            && p.plan_version > inbox.plan_version_applied
-        {
-            inbox.plan_version_applied = p.plan_version;
-            let plan = RoutePlan {
-                plan_version: p.plan_version,
-                route: p.route.iter().map(|&q| pt(q)).collect(),
-                critical_nodes: p.critical_nodes.clone(),
-            };
-            handle(&mut out, &mut agent, AgentInput::Plan(plan), t0, &names)?;
-        }
         let updates: Vec<u64> = inbox
             .field_updates
             .keys()
@@ -513,6 +504,17 @@ pub fn run(
                 )?;
                 inbox.field_version_applied = v;
             }
+        }
+        if let Some(p) = inbox.plan.take()
+            && p.plan_version > inbox.plan_version_applied
+        {
+            inbox.plan_version_applied = p.plan_version;
+            let plan = RoutePlan {
+                plan_version: p.plan_version,
+                route: p.route.iter().map(|&q| pt(q)).collect(),
+                critical_nodes: p.critical_nodes.clone(),
+            };
+            handle(&mut out, &mut agent, AgentInput::Plan(plan), t0, &names)?;
         }
         if step.tick > 1 {
             let peers: Vec<PeerState> = step
