@@ -1,7 +1,8 @@
 //! The agent flown through simulated worlds: the shipped orchard's hidden obstacle
 //! (sensed, replanned around, reported), an obstacle reported by another UAV (replanned
 //! long before it could be sensed), a corridor narrower than the margin (UNSAFE, not
-//! flown), and two UAVs crossing (separation kept). Every replanning call is re-run
+//! flown), two UAVs crossing (separation kept), and a route beside a grown crop (flown
+//! once the crop is known, blocked while it is novel). Every replanning call is re-run
 //! from its recorded inputs and must give the same outputs, bit for bit.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -345,4 +346,53 @@ fn two_uavs_crossing_keep_their_separation() {
         .filter(|o| matches!(o, AgentOutput::Replanned(_)))
         .count();
     assert!(replans >= 1, "nobody gave way");
+}
+
+/// A crop block north of a route that keeps the margin from it but not T'.
+fn crop_next_to_the_route() -> (Grid, Vec<Cell>, AgentConfig, f64) {
+    let grid = Grid::new(60, 40, 1.0).unwrap();
+    let block: Vec<Cell> = (20..40)
+        .flat_map(|x| (24..40).map(move |y| Cell::new(x, y)))
+        .collect();
+    let config = AgentConfig::new(1, 1.0, std::f64::consts::PI / 6.0, 1.5);
+    let probe = Agent::new(config.clone(), grid.clone(), Point::new(5.5, 20.0), 0.0).unwrap();
+    let t_prime = probe.planner().map().threshold_m();
+    let margin = config.idstar.collision.margin_m;
+    assert!(t_prime > margin + 0.5, "T' {t_prime} vs margin {margin}");
+    // Halfway between the margin and T' south of the block's edge at y = 24.
+    let y = 24.0 - 0.5 * (margin + t_prime);
+    (grid, block, config, y)
+}
+
+fn plan_along(y: f64) -> AgentInput {
+    AgentInput::Plan(RoutePlan {
+        plan_version: 2,
+        route: vec![Point::new(5.5, y), Point::new(55.5, y)],
+        critical_nodes: vec![],
+    })
+}
+
+#[test]
+fn a_route_made_on_a_grown_crop_is_flown_once_the_crop_is_known() {
+    let (grid, block, config, y) = crop_next_to_the_route();
+    let grown: Vec<(Cell, bool)> = block.iter().map(|&c| (c, true)).collect();
+    // The crop was anticipated (blocked ahead of its growth, not yet known), then the
+    // coordinator's field update made it known, then came the route planned on it.
+    let mut agent = Agent::new(config.clone(), grid.clone(), Point::new(5.5, y), 0.0).unwrap();
+    agent.handle(AgentInput::Anticipated(block.clone()));
+    agent.handle(AgentInput::KnownMap(grown));
+    let out = agent.handle(plan_along(y));
+    assert!(
+        !out.iter().any(|o| matches!(o, AgentOutput::Replanned(_))),
+        "a known obstacle at the margin does not block: {out:?}"
+    );
+    assert_eq!(agent.state(), AgentState::Flying);
+    // The same route before the update: the crop is novel and needs T'.
+    let mut early = Agent::new(config, grid, Point::new(5.5, y), 0.0).unwrap();
+    early.handle(AgentInput::Anticipated(block));
+    let out = early.handle(plan_along(y));
+    assert!(
+        out.iter().any(|o| matches!(o, AgentOutput::Replanned(_))),
+        "a novel obstacle inside T' blocks the route"
+    );
 }
