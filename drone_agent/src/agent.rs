@@ -436,7 +436,10 @@ struct FlightPlan {
 #[derive(Clone, Debug)]
 pub struct Agent {
     config: AgentConfig,
-    planner: IdStar,
+    /// Shared until changed: the run loop snapshots the agent before applying a
+    /// report early (see `drone_agent::run`), and on a 1000 x 1000 map a deep copy
+    /// of the planner took 56 ms; most applications never change the planner.
+    planner: std::sync::Arc<IdStar>,
     /// The coordinator's known static map: obstacles absent from it are novel and
     /// must be kept at T' (eq. 4.6), known ones at the margin the route was made with.
     known: Grid,
@@ -510,7 +513,7 @@ impl Agent {
             uav: UavState::new(position, heading_rad, &config.flight),
             smoother: Smoother::new(config.idstar.smoothing.clone()),
             config,
-            planner,
+            planner: std::sync::Arc::new(planner),
             known,
             state: AgentState::Idle,
             plan: None,
@@ -946,7 +949,7 @@ impl Agent {
     fn sync_moving(&mut self) {
         if let Some(t) = self.moving_stale_since.take() {
             let list: Vec<TrackedObstacle> = self.tracked.values().cloned().collect();
-            self.planner.set_moving(list, t);
+            std::sync::Arc::make_mut(&mut self.planner).set_moving(list, t);
         }
     }
 
@@ -955,7 +958,7 @@ impl Agent {
         if changes.is_empty() {
             return;
         }
-        self.planner.apply_static(changes);
+        std::sync::Arc::make_mut(&mut self.planner).apply_static(changes);
         let added: Vec<Cell> = changes
             .iter()
             .filter(|(_, b)| *b)
@@ -1545,7 +1548,7 @@ impl Agent {
             map: self.planner.snapshot(),
             query,
         };
-        let (outcome, stats) = self.planner.plan(&request.query);
+        let (outcome, stats) = std::sync::Arc::make_mut(&mut self.planner).plan(&request.query);
         let mut next_block = None;
         match &outcome {
             ReplanOutcome::Planned(detour) => {

@@ -799,7 +799,13 @@ impl EarlyReports {
                 }
             }
             if self.snapshot.is_none() && !self.out_of_order && self.may_be_preceded(me, r, inbox) {
+                let began = Instant::now();
                 self.snapshot = Some((Box::new(agent.clone()), self.applied.clone()));
+                tracing::debug!(
+                    uav = me,
+                    snapshot_ms = began.elapsed().as_secs_f64() * 1e3,
+                    "snapshot before an early application"
+                );
             }
             let began = Instant::now();
             let outs = agent.handle(AgentInput::Report(report));
