@@ -478,6 +478,8 @@ pub fn run(
     let collision_distance_m = 0.5 * scenario.fleet().safety_margin_m.max(input.grid.cell_size());
     let mut uav_collisions = 0u64;
     let mut min_separation = f64::INFINITY;
+    // Where the closest approach was: time, the pair, and its midpoint.
+    let mut min_separation_at: Option<(f64, UavId, UavId, Point)> = None;
     let mut tick = 0u64;
     let mut failure: Option<String> = None;
     let mut gp = input.refined()?;
@@ -636,7 +638,11 @@ pub fn run(
         for i in 0..positions.len() {
             for j in i + 1..positions.len() {
                 let d = (positions[i].1 - positions[j].1).norm();
-                min_separation = min_separation.min(d);
+                if d < min_separation {
+                    min_separation = d;
+                    let mid = positions[i].1 + (positions[j].1 - positions[i].1) * 0.5;
+                    min_separation_at = Some((sim_s, positions[i].0, positions[j].0, mid));
+                }
                 if d < collision_distance_m {
                     uav_collisions += 1;
                 }
@@ -939,6 +945,8 @@ pub fn run(
     )?;
     tracing::info!(
         ?phase,
+        min_separation_m = finite(min_separation),
+        min_separation_at = ?min_separation_at,
         "mission over; waiting for the agents' last messages"
     );
     let drain_start = Instant::now();
