@@ -1074,12 +1074,7 @@ impl Transport for IceoryxTransport {
 
     /// One subscription thread (and one `WaitSet`) for all the patterns.
     fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
-        let Some(first) = patterns.first().cloned() else {
-            return Err(Error::InvalidOption {
-                option: "subscribe_many",
-                reason: "no pattern given".into(),
-            });
-        };
+        let first = super::first_pattern(patterns)?;
         let patterns = Patterns(patterns.to_vec());
         let (tx, rx) = channel();
         let (ready_tx, ready_rx) = sync_channel::<Result<()>>(1);

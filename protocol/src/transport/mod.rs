@@ -158,10 +158,7 @@ pub fn subscribe_many(transport: &dyn Transport, patterns: &[Pattern]) -> Result
 /// [`Transport::subscribe_many`] for any backend: one subscription per pattern and
 /// one thread per pattern forwarding into a shared queue.
 pub fn fan_in<T: Transport + ?Sized>(transport: &T, patterns: &[Pattern]) -> Result<Subscription> {
-    let first = patterns.first().cloned().ok_or(Error::InvalidOption {
-        option: "subscribe_many",
-        reason: "no pattern given".into(),
-    })?;
+    let first = first_pattern(patterns)?;
     let (tx, rx) = std::sync::mpsc::channel();
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let mut threads = Vec::with_capacity(patterns.len());
@@ -195,6 +192,15 @@ pub fn fan_in<T: Transport + ?Sized>(transport: &T, patterns: &[Pattern]) -> Res
         rx,
         Box::new(FanIn { stop, threads }),
     ))
+}
+
+/// The pattern a [`Transport::subscribe_many`] subscription is named by: the first;
+/// an empty list is an error.
+pub(crate) fn first_pattern(patterns: &[Pattern]) -> Result<Pattern> {
+    patterns.first().cloned().ok_or(Error::InvalidOption {
+        option: "subscribe_many",
+        reason: "no pattern given".into(),
+    })
 }
 
 /// The forwarding threads of [`fan_in`]; stopped and joined on drop.

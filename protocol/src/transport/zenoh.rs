@@ -334,12 +334,7 @@ impl Transport for ZenohTransport {
     /// One zenoh subscriber per pattern, all calling back into one queue: no
     /// forwarding threads.
     fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
-        let Some(first) = patterns.first().cloned() else {
-            return Err(Error::InvalidOption {
-                option: "subscribe_many",
-                reason: "no pattern given".into(),
-            });
-        };
+        let first = super::first_pattern(patterns)?;
         let (tx, rx) = channel();
         let mut subscribers = Vec::with_capacity(patterns.len());
         for pattern in patterns {
