@@ -1137,6 +1137,14 @@ impl Agent {
                         .fold(f64::INFINITY, f64::min)
                 };
                 if d < t.radius_m {
+                    tracing::debug!(
+                        uav = self.config.uav,
+                        t = self.time_s,
+                        obstacle = ?t.source,
+                        in_s = tau,
+                        predicted_m = d,
+                        "conflict predicted on the trajectory"
+                    );
                     let r = t.radius_m + v * sep.step_s;
                     let (a, b) = ((s_k - r).max(s_now), s_k + r);
                     block = Some(block.map_or((a, b), |(x, y)| (x.min(a), y.max(b))));
