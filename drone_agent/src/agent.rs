@@ -1085,8 +1085,65 @@ impl Agent {
         first
     }
 
-    /// Predicted conflicts with moving obstacles over the separation horizon; replans
-    /// (rate-limited) when one lies ahead.
+    /// Where the flight model would take the UAV along `reference` from `state`: one
+    /// `(tau, position, progress)` every separation step up to `horizon_s` seconds
+    /// ahead. This is the timing a conflict check needs, braking and yawing in place
+    /// at stop-and-turn corners included, which a constant cruise speed would miss.
+    fn fly_ahead(
+        &self,
+        reference: &Trajectory,
+        mut state: UavState,
+        horizon_s: f64,
+    ) -> Vec<(f64, Point, f64)> {
+        let step = self.config.idstar.separation.step_s;
+        // A coarser integration than the flight's own: positions to a few centimetres
+        // are plenty against separation radii of metres.
+        let params = FlightParams {
+            max_step_s: (0.25 * step).max(self.config.flight.max_step_s),
+            ..self.config.flight.clone()
+        };
+        let n = (horizon_s / step).ceil().max(0.0) as usize;
+        let mut track = Vec::with_capacity(n + 1);
+        track.push((0.0, state.position, state.progress_m));
+        for k in 1..=n {
+            let outcome = flight::step(&params, Some(reference), &mut state, step);
+            track.push((k as f64 * step, state.position, state.progress_m));
+            if outcome == StepOutcome::Arrived {
+                break;
+            }
+        }
+        track
+    }
+
+    /// The first point of `track` (from [`Agent::fly_ahead`]) where a threat is
+    /// predicted within its radius, as `(tau, progress, distance)`. With `from_inside`,
+    /// a threat already within its radius now counts only where the track comes
+    /// closer to it than it is now: leaving a radius is allowed.
+    fn first_conflict(
+        &self,
+        track: &[(f64, Point, f64)],
+        threats: &[TrackedObstacle],
+        from_inside: bool,
+    ) -> Option<(f64, f64, f64, ObstacleSource)> {
+        let cell = self.known.cell_size();
+        let &(_, p0, _) = track.first()?;
+        threats.iter().find_map(|ob| {
+            let d0 = escape::predicted_distance(ob, cell, p0, self.time_s);
+            let limit = if from_inside {
+                ob.radius_m.min(d0 - 1e-6)
+            } else {
+                ob.radius_m
+            };
+            track.iter().find_map(|&(tau, p, s)| {
+                let d = escape::predicted_distance(ob, cell, p, self.time_s + tau);
+                (d < limit).then(|| (tau, s, d, ob.source.clone()))
+            })
+        })
+    }
+
+    /// Predicted conflicts with moving obstacles over the separation horizon, flown as
+    /// the flight model will fly the trajectory; replans (rate-limited) when one lies
+    /// ahead.
     fn check_moving(&mut self, out: &mut Vec<AgentOutput>) {
         if !matches!(self.state, AgentState::Flying | AgentState::Replanning)
             || self.tracked.is_empty()
@@ -1103,49 +1160,24 @@ impl Agent {
         let sep = &self.config.idstar.separation;
         let v = self.config.flight.cruise_speed_mps;
         let s_now = self.uav.progress_m;
-        let cell = self.known.cell_size();
-        let steps = (sep.horizon_s / sep.step_s).floor() as usize;
+        let track = self.fly_ahead(&plan.trajectory, self.uav.clone(), sep.horizon_s);
         let mut block: Option<(f64, f64)> = None;
-        for t in self.tracked.values() {
-            if let ObstacleSource::Uav(id) = t.source {
-                // Right of way: a lower id keeps its route and this UAV gives way to it;
-                // a higher id gives way to this one, unless it is hovering.
-                if id > self.config.uav && t.velocity.norm() > 0.1 {
-                    continue;
-                }
-            }
-            let age = self.time_s - t.observed_s;
-            for k in 0..=steps {
-                let tau = k as f64 * sep.step_s;
-                let s_k = s_now + v * tau;
-                if s_k > plan.trajectory.length() {
-                    break;
-                }
-                let p = plan.trajectory.sample(s_k).point;
-                let shift = t.velocity * (age + tau);
-                let d = if t.cells.is_empty() {
-                    (t.position + shift - p).norm()
-                } else {
-                    t.cells
-                        .iter()
-                        .map(|c| {
-                            let lo = Point::new(c.x as f64 * cell, c.y as f64 * cell) + shift;
-                            let dx = (lo.x - p.x).max(0.0).max(p.x - lo.x - cell);
-                            let dy = (lo.y - p.y).max(0.0).max(p.y - lo.y - cell);
-                            dx.hypot(dy)
-                        })
-                        .fold(f64::INFINITY, f64::min)
-                };
-                if d < t.radius_m {
+        // Right of way: a lower id keeps its route and this UAV gives way to it; a
+        // higher id gives way to this one, unless it is hovering.
+        for ob in self.threats() {
+            for &(tau, p, s_k) in &track {
+                let d =
+                    escape::predicted_distance(&ob, self.known.cell_size(), p, self.time_s + tau);
+                if d < ob.radius_m {
                     tracing::debug!(
                         uav = self.config.uav,
                         t = self.time_s,
-                        obstacle = ?t.source,
+                        obstacle = ?ob.source,
                         in_s = tau,
                         predicted_m = d,
                         "conflict predicted on the trajectory"
                     );
-                    let r = t.radius_m + v * sep.step_s;
+                    let r = ob.radius_m + v * sep.step_s;
                     let (a, b) = ((s_k - r).max(s_now), s_k + r);
                     block = Some(block.map_or((a, b), |(x, y)| (x.min(a), y.max(b))));
                 }
@@ -1154,6 +1186,12 @@ impl Agent {
         if let Some(b) = block {
             self.last_moving_replan_s = self.time_s;
             self.replan(b, "moving obstacle ahead", out);
+            // No detour: holding in the path of what has the right of way deadlocks
+            // once it stops for this UAV in turn (two UAVs facing each other in an
+            // alley). Get out of its way now, not when it is about to arrive.
+            if self.state == AgentState::Unsafe && self.escape.is_none() {
+                self.give_way(b, "giving way to a moving obstacle", out);
+            }
         }
     }
 
@@ -1574,6 +1612,22 @@ impl Agent {
                     route_s: d1,
                     ..cand
                 };
+                // The planner keeps the detour clear of where moving obstacles will be
+                // over the horizon, not of when: flown in time, a detour that turns
+                // back in an alley can still meet the peer coming down it. Such a
+                // detour is not flown: the UAV escapes (a timed search) or holds.
+                if let Some((tau, _, d, source)) =
+                    self.detour_conflict(&traj, hovering && d0 <= 1e-9)
+                {
+                    tracing::info!(uav = self.config.uav, t = self.time_s, obstacle = ?source, in_s = tau, predicted_m = d, "detour meets a moving obstacle");
+                    out.push(AgentOutput::Replanned(Box::new(ReplanRecord {
+                        request,
+                        outcome,
+                        stats,
+                    })));
+                    self.give_way(block, "detour meets a moving obstacle", out);
+                    return;
+                }
                 self.install(version, traj, Some(((d0, d1), rejoin)));
                 self.uav.restart_progress();
                 if hovering
@@ -1610,6 +1664,48 @@ impl Agent {
         {
             self.replan_depth(b, "further obstacle on the route", out, depth + 1);
         }
+    }
+
+    /// Gives way to a moving obstacle this UAV cannot detour around in time: escapes
+    /// out of its predicted path (a timed search, see [`escape`]) or, when there is no
+    /// escape or the UAV is already out of the way, holds and retries `block` later.
+    fn give_way(&mut self, block: (f64, f64), why: &str, out: &mut Vec<AgentOutput>) {
+        let threats = self.threats();
+        self.start_escape(&threats, why, out);
+        if self.escape.is_some() {
+            return;
+        }
+        if let Some(p) = self.plan.as_mut() {
+            p.pending_block = Some(block);
+        }
+        self.last_unsafe_try_s = self.time_s;
+        self.set_state(AgentState::Unsafe, why, out);
+    }
+
+    /// Where a candidate trajectory (starting at the UAV) first comes within a
+    /// threat's radius, flown by the flight model over the escape horizon; `yaw_first`
+    /// when the UAV hovers and will yaw onto it in place.
+    fn detour_conflict(
+        &self,
+        trajectory: &Trajectory,
+        yaw_first: bool,
+    ) -> Option<(f64, f64, f64, ObstacleSource)> {
+        let threats = self.threats();
+        if threats.is_empty() {
+            return None;
+        }
+        let mut state = self.uav.clone();
+        state.restart_progress();
+        if yaw_first {
+            let cell = self.known.cell_size();
+            state.yaw_to(
+                trajectory
+                    .sample((0.5 * cell).min(trajectory.length()))
+                    .heading,
+            );
+        }
+        let track = self.fly_ahead(trajectory, state, self.config.escape_horizon_s);
+        self.first_conflict(&track, &threats, true)
     }
 
     // ----- flight -----

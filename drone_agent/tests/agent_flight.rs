@@ -1,9 +1,10 @@
 //! The agent flown through simulated worlds: the shipped orchard's hidden obstacle
 //! (sensed, replanned around, reported), an obstacle reported by another UAV (replanned
 //! long before it could be sensed), a corridor narrower than the margin (UNSAFE, not
-//! flown), two UAVs crossing (separation kept), and a route beside a grown crop (flown
-//! once the crop is known, blocked while it is novel). Every replanning call is re-run
-//! from its recorded inputs and must give the same outputs, bit for bit.
+//! flown), two UAVs crossing (separation kept), two UAVs meeting head-on in an alley
+//! too narrow to pass (separation kept, both finish), and a route beside a grown crop
+//! (flown once the crop is known, blocked while it is novel). Every replanning call is
+//! re-run from its recorded inputs and must give the same outputs, bit for bit.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -395,4 +396,83 @@ fn a_route_made_on_a_grown_crop_is_flown_once_the_crop_is_known() {
         out.iter().any(|o| matches!(o, AgentOutput::Replanned(_))),
         "a novel obstacle inside T' blocks the route"
     );
+}
+
+/// Flies two agents against each other, each told the other's position every tick;
+/// returns the closest they came, when and where, and every output.
+fn fly_pair(
+    a: &mut Agent,
+    b: &mut Agent,
+    world: &TrueWorld,
+    until: f64,
+) -> (f64, f64, Vec<AgentOutput>) {
+    let (dt, mut t) = (0.05, 0.0);
+    let (mut closest, mut at) = (f64::INFINITY, 0.0);
+    let mut outputs = Vec::new();
+    while t < until && !(a.state() == AgentState::Done && b.state() == AgentState::Done) {
+        t += dt;
+        let peer = |x: &Agent| PeerState {
+            uav: x.config().uav,
+            time_s: t - dt,
+            position: x.uav().position,
+            velocity: x.uav().velocity(),
+            landed: x.state() == AgentState::Done,
+        };
+        let (pa, pb) = (peer(a), peer(b));
+        outputs.extend(a.handle(AgentInput::Peers(vec![pb])));
+        outputs.extend(b.handle(AgentInput::Peers(vec![pa])));
+        outputs.extend(a.tick(dt, world, t));
+        outputs.extend(b.tick(dt, world, t));
+        let d = (a.uav().position - b.uav().position).norm();
+        if d < closest {
+            (closest, at) = (d, t);
+        }
+    }
+    (closest, at, outputs)
+}
+
+#[test]
+fn two_uavs_head_on_in_an_alley_too_narrow_to_pass_keep_their_separation() {
+    // Two tree rows leave an alley 5 m wide from x = 20 to x = 100: room for one UAV
+    // at the 1.5 m margin, not for two 3 m apart. Open field around.
+    let mut grid = Grid::new(120, 40, 1.0).unwrap();
+    for x in 20..100 {
+        for y in (13..17).chain(22..26) {
+            grid.set_obstacle(Cell::new(x, y), true);
+        }
+    }
+    let world = TrueWorld::new(DynamicField::new(grid.clone(), 1.0));
+    let mk = |id: u32, from: Point, to: Point| {
+        let mut config = AgentConfig::new(id, 1.0, std::f64::consts::PI / 6.0, 1.5);
+        config.idstar.separation.separation_radius_m = 3.0;
+        let d = to - from;
+        let mut a = Agent::new(config, grid.clone(), from, d.y.atan2(d.x)).unwrap();
+        a.handle(AgentInput::Plan(RoutePlan {
+            plan_version: 1,
+            route: vec![from, to],
+            critical_nodes: vec![],
+        }));
+        a
+    };
+    // uav-1 has the right of way and flies east down the alley; uav-2, coming west
+    // down the same alley, must give way and cannot pass it inside.
+    let mut a = mk(1, Point::new(5.5, 19.5), Point::new(115.5, 19.5));
+    let mut b = mk(2, Point::new(115.5, 19.5), Point::new(5.5, 19.5));
+    let sep = a.config().idstar.separation.separation_radius_m;
+    let (closest, at, outputs) = fly_pair(&mut a, &mut b, &world, 120.0);
+    assert_eq!(a.state(), AgentState::Done);
+    assert_eq!(b.state(), AgentState::Done, "uav-2 finished its route too");
+    assert!(
+        closest >= sep,
+        "came within {closest:.2} m at t = {at:.2} s (separation {sep} m)"
+    );
+    assert!(
+        (b.uav().position - Point::new(5.5, 19.5)).norm() < 1.0,
+        "uav-2 ended where its route ends"
+    );
+    let replans = outputs
+        .iter()
+        .filter(|o| matches!(o, AgentOutput::Replanned(_)))
+        .count();
+    assert!(replans >= 1, "nobody gave way");
 }
