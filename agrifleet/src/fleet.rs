@@ -459,11 +459,12 @@ pub fn print_summary(r: &coordinator::run::MissionReport, wall_s: f64) {
     }
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2} m"));
     println!(
-        "safety       {} collisions, min clearance {} (margin {:.2} m), min separation {}",
+        "safety       {} collisions, min clearance {} (margin {:.2} m), min separation {} (radius {:.2} m)",
         r.collisions,
         opt(r.min_clearance_m),
         r.margin_m,
-        opt(r.min_separation_m)
+        opt(r.min_separation_m),
+        r.separation_radius_m
     );
     println!(
         "turns        max {:.3} rad per cell (limit {:.3}), {} stop-and-turn corners",

@@ -184,6 +184,9 @@ pub struct MissionReport {
     pub stop_turns: u64,
     /// Smallest distance between two UAVs, metres (none with a single UAV).
     pub min_separation_m: Option<f64>,
+    /// The separation radius the agents keep from each other, metres: a smaller
+    /// `min_separation_m` is not a collision but a planning lapse worth a look.
+    pub separation_radius_m: f64,
     /// Per UAV.
     pub per_uav: Vec<UavReport>,
     /// Replans: local (ID*) plus global (EGA remainder).
@@ -1045,6 +1048,7 @@ pub fn run(
             .map(|s| s.stop_turns)
             .sum(),
         min_separation_m: finite(min_separation),
+        separation_radius_m: scenario.planner().idstar.separation_radius_m,
         per_uav: agents
             .values()
             .map(|a| {

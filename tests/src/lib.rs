@@ -95,6 +95,10 @@ pub struct Report {
     pub min_clearance_m: Option<f64>,
     /// The safety margin, metres.
     pub margin_m: f64,
+    /// Smallest distance between two UAVs, metres.
+    pub min_separation_m: Option<f64>,
+    /// The separation radius the agents keep from each other, metres.
+    pub separation_radius_m: f64,
     /// Largest heading change per cell flown, radians.
     pub max_turn_rad: f64,
     /// The limit, radians.

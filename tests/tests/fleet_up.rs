@@ -37,6 +37,15 @@ fn fly_orchard(transport: &str) -> Tracks {
     assert!(stdout.contains("COMPLETED"), "{stdout}");
     let report = read_report(&dir.path().join("report.json"));
     assert_mission_targets(&report);
+    // The orchard's alleys are one UAV wide at the separation radius: two UAVs meeting
+    // head-on in one must not close in on each other (they did, to 2.23 m of 3 m,
+    // while detours were checked against where peers would be but not when).
+    let separation = report.min_separation_m.expect("three UAVs");
+    assert!(
+        separation >= report.separation_radius_m,
+        "UAVs came within {separation:.2} m (separation radius {} m)",
+        report.separation_radius_m
+    );
     assert_eq!(report.per_uav.len(), 3);
     assert!(
         report
