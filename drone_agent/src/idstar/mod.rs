@@ -32,7 +32,7 @@ pub mod smoothing;
 use crate::error::{AgentError, non_negative, positive};
 use collision::{CollisionFailure, CollisionParams, CollisionSummary};
 use cost::{CostParams, Penalty, PlanningMap};
-use dstar_lite::{DStarLite, DStarStats, EdgeChange};
+use dstar_lite::{DStarLite, DStarStats, EdgeChange, Graph};
 use field_model::energy::EnergyModel;
 use field_model::geometry::{Point, Vector, supercover};
 use field_model::{Cell, Grid};
@@ -448,7 +448,39 @@ impl IdStar {
                 stats,
             );
         }
+        // A detour starts where the UAV is (or where it leaves the route): inside a
+        // moving obstacle's separation radius there, the collision check fails every
+        // candidate at s = 0, so none is searched.
+        let grid = self.map.grid();
+        if let Some(dc) = self
+            .map
+            .dynamic()
+            .get(grid.index(grid.nearest_cell(query.position)))
+            && dc.violation_m > 0.0
+        {
+            let failure = CollisionFailure {
+                s: 0.0,
+                point: query.position,
+                piece: 0,
+                clearance_m: -(dc.violation_m as f64),
+                r_safe_m: 0.0,
+                obstacle: None,
+                moving: true,
+            };
+            return (
+                ReplanOutcome::Unsafe(UnsafeReason::CollisionCheck { failure }),
+                stats,
+            );
+        }
         let start = self.map.grid().index(start_cell);
+        // A candidate D* Lite cannot reach costs a search of everything that reaches
+        // it; when the start lies in a small enclosed part of the graph (boxed in by
+        // moving obstacles, say), the few cells it reaches rule those candidates out.
+        // A quarter of the map: on the orchard (9600 cells) the start's part was just
+        // over 1000 cells where every search failed, and a flood costs a small part of
+        // a search.
+        let limit = (grid_len / 4).clamp(1024, 16384);
+        let enclosed = reachable_within(self.map.cost(), start, limit);
         let mut last_failure = None;
         let mut tried = 0;
         for (ci, cand) in query.candidates.iter().enumerate() {
@@ -460,6 +492,12 @@ impl IdStar {
             }
             tried += 1;
             let goal = self.map.grid().index(goal_cell);
+            if enclosed
+                .as_ref()
+                .is_some_and(|r| r[goal / 64] >> (goal % 64) & 1 == 0)
+            {
+                continue;
+            }
             debug_assert!(goal < grid_len);
             let cost = self.map.cost();
             match self.dstar.as_mut() {
@@ -557,6 +595,30 @@ impl IdStar {
         smooth_and_check(map, &mut self.smoother, &self.params.collision, nodes)
             .map(|(smoothed, summary)| (critical, smoothed, summary))
     }
+}
+
+/// Every vertex reachable from `start` along finite edges (a bitset by index), when
+/// there are at most `limit` of them; `None` when there are more (then the searches
+/// decide).
+fn reachable_within<G: Graph>(graph: &G, start: usize, limit: usize) -> Option<Vec<u64>> {
+    let n = graph.vertex_count();
+    let mut seen = vec![0u64; n.div_ceil(64)];
+    let mut count = 1;
+    let mut stack = vec![start];
+    seen[start / 64] |= 1 << (start % 64);
+    while let Some(u) = stack.pop() {
+        graph.for_each_successor(u, |v, _| {
+            if seen[v / 64] >> (v % 64) & 1 == 0 {
+                seen[v / 64] |= 1 << (v % 64);
+                count += 1;
+                stack.push(v);
+            }
+        });
+        if count > limit {
+            return None;
+        }
+    }
+    Some(seen)
 }
 
 /// Smooths `nodes` and runs the collision check of eq. 4.9-4.12 on the result; a
