@@ -105,8 +105,9 @@ pub struct IceoryxOptions {
     /// which at 200 ms took half the CPU of a 3-UAV fleet.
     pub discovery_interval: Duration,
     /// Poll period of liveliness watches: how soon a dead process is seen gone
-    /// (200 ms by default; each poll lists the nodes of the prefix, which at 50 ms
-    /// cost a fifth of a 3-UAV fleet's CPU).
+    /// (1 s by default). Each poll lists the nodes of the prefix, and iceoryx2 reads
+    /// every node's details file (a whole config in TOML) to do it, about 0.4 ms a
+    /// node: at 200 ms the watches of an 8-UAV fleet took a fifth of its CPU.
     pub liveliness_poll: Duration,
     /// Longest a publisher waits for one full subscriber queue before it drops the
     /// sample for that subscriber.
@@ -124,7 +125,7 @@ impl Default for IceoryxOptions {
             history: 8,
             initial_slice_len: 4096,
             discovery_interval: Duration::from_secs(10),
-            liveliness_poll: Duration::from_millis(200),
+            liveliness_poll: Duration::from_millis(1000),
             block_timeout: Duration::from_secs(10),
         }
     }
@@ -427,6 +428,9 @@ impl Drop for IceoryxTransport {
     }
 }
 
+/// How often the maintenance thread removes the resources of dead nodes.
+const CLEANUP_PERIOD: Duration = Duration::from_secs(15);
+
 /// Delivers history to late subscribers and cleans up dead nodes.
 fn maintenance_loop(inner: std::sync::Weak<Inner>, listener: Listener<Svc>) {
     let mut last_cleanup = Instant::now();
@@ -459,7 +463,10 @@ fn maintenance_loop(inner: std::sync::Weak<Inner>, listener: Listener<Svc>) {
                 }
             }
         }
-        if last_cleanup.elapsed() > Duration::from_secs(1) {
+        // Liveliness watches clean up the dead nodes they list; this catches those of
+        // a transport that watches nothing. Each pass lists every node (see
+        // `IceoryxOptions::liveliness_poll` for what that costs).
+        if last_cleanup.elapsed() > CLEANUP_PERIOD {
             last_cleanup = Instant::now();
             let cleaned = lock(&inner.node).try_cleanup_dead_nodes();
             if cleaned.cleanups > 0 {
@@ -632,7 +639,16 @@ impl SubscriptionThread {
 
     /// Moves every queued sample into the channel; false once the Subscription is gone.
     fn drain(&self) -> bool {
-        for c in &self.connected {
+        self.drain_some(|_| true)
+    }
+
+    /// [`SubscriptionThread::drain`] of the connected topics `which` selects (by
+    /// index): a receive on an empty subscriber still visits its publishers.
+    fn drain_some(&self, which: impl Fn(usize) -> bool) -> bool {
+        for (i, c) in self.connected.iter().enumerate() {
+            if !which(i) {
+                continue;
+            }
             loop {
                 match c.subscriber.receive() {
                     Ok(Some(sample)) => {
@@ -697,13 +713,14 @@ impl SubscriptionThread {
     /// Receives until new matching services appear (returns them) or the
     /// subscription stops (returns `None`).
     ///
-    /// Every wake-up, and every tick without one, takes the pending notifications
-    /// of every listener, not only of those the WaitSet reported: an iceoryx2 0.10
-    /// listener that receives a notification while `try_wait` runs is left marked
-    /// "notified" with its socket already emptied, and notifiers then skip the
-    /// socket write, so the WaitSet would not see that listener again (samples
-    /// would wait for the tick). Calling `try_wait` until it reports nothing
-    /// clears the mark.
+    /// A wake-up takes the pending notifications of the listeners the WaitSet
+    /// reported and drains their topics. At most every [`SWEEP_PERIOD`], and at
+    /// every tick without a wake-up, it sweeps every listener and topic instead: an
+    /// iceoryx2 0.10 listener that receives a notification while `try_wait` runs is
+    /// left marked "notified" with its socket already emptied, and notifiers then
+    /// skip the socket write, so the WaitSet would not see that listener again.
+    /// Calling `try_wait` until it reports nothing clears the mark. Sweeping at every
+    /// wake-up cost a syscall per listener: a third of an 8-UAV fleet's CPU.
     fn wait_for_new_services(&self, discovery: Option<&Discovery>) -> Result<Option<Vec<String>>> {
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -712,31 +729,57 @@ impl SubscriptionThread {
         let _control_guard = waitset
             .attach_notification(&self.control_listener)
             .map_err(|e| err("attach the control listener", e))?;
-        let _guards = self
+        let guards = self
             .connected
             .iter()
             .map(|c| waitset.attach_notification(&c.listener))
             .collect::<std::result::Result<Vec<_>, _>>()
             .map_err(|e| err("attach a topic listener", e))?;
+        let index: HashMap<WaitSetAttachmentId<Svc>, usize> = guards
+            .iter()
+            .enumerate()
+            .map(|(i, g)| (WaitSetAttachmentId::from_guard(g), i))
+            .collect();
         let mut timeout = TICK;
+        let mut last_sweep = Instant::now();
+        let mut fired = vec![false; self.connected.len()];
         loop {
             if self.stop.load(Ordering::SeqCst) {
                 return Ok(None);
             }
+            fired.fill(false);
+            let mut woken = false;
             waitset
-                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
+                .wait_and_process_once_with_timeout(
+                    |id| {
+                        woken = true;
+                        if let Some(&i) = index.get(&id) {
+                            fired[i] = true;
+                        }
+                        CallbackProgression::Continue
+                    },
+                    timeout,
+                )
                 .map_err(|e| err("wait for samples", e))?;
+            let sweep = !woken || timeout.is_zero() || last_sweep.elapsed() >= SWEEP_PERIOD;
+            if sweep {
+                last_sweep = Instant::now();
+            }
             let mut rescan = false;
             let mut settled = take_notifications(&self.control_listener, |id| {
                 if id == SERVICE_CREATED {
                     rescan = true;
                 }
             });
-            for c in &self.connected {
-                settled &= take_notifications(&c.listener, |_| {});
+            let mut notified = vec![false; self.connected.len()];
+            for (i, c) in self.connected.iter().enumerate() {
+                if sweep || fired[i] {
+                    settled &= take_notifications(&c.listener, |_| notified[i] = true);
+                }
             }
-            // Samples are sent before their notification: all taken ones are queued.
-            if !self.drain() {
+            // Samples are sent before their notification: those of every notified
+            // topic are queued. A sweep drains every topic.
+            if !self.drain_some(|i| sweep || notified[i] || fired[i]) {
                 return Ok(None);
             }
             // A listener still busy may hold the stale mark: look again at once.
@@ -753,6 +796,11 @@ impl SubscriptionThread {
         }
     }
 }
+
+/// Longest a subscription goes between sweeps of all its listeners while woken up
+/// (see `SubscriptionThread::wait_for_new_services`): how late a sample may be
+/// seen when iceoryx2 leaves its listener marked.
+const SWEEP_PERIOD: Duration = Duration::from_millis(2);
 
 /// Most `try_wait` calls per listener and wake-up before the wait loop looks again.
 const MAX_TRY_WAITS: usize = 8;
