@@ -66,6 +66,13 @@ use field_model::{Cell, Grid};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+/// How far ahead a UAV with the right of way looks for one that failed to give way,
+/// seconds: about the time two UAVs closing at cruise need to stop and turn away.
+const EMERGENCY_HORIZON_S: f64 = 1.5;
+
+/// Sampling step of that look-ahead, seconds.
+const EMERGENCY_STEP_S: f64 = 0.25;
+
 /// What an agent is doing.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum AgentState {
@@ -1085,30 +1092,65 @@ impl Agent {
         first
     }
 
-    /// Where the flight model would take the UAV along `reference` from `state`: one
-    /// `(tau, position, progress)` every separation step up to `horizon_s` seconds
-    /// ahead. This is the timing a conflict check needs, braking and yawing in place
-    /// at stop-and-turn corners included, which a constant cruise speed would miss.
+    /// Where the UAV will be along `reference`, flown from `state` as the flight model
+    /// flies it: one `(tau, position, progress)` every half separation step up to
+    /// `horizon_s` seconds ahead. The timing is the flight model's along the path
+    /// (accelerating to cruise, braking to stop at stop-and-turn corners and the end,
+    /// yawing in place there at the cruise turn rate), which a constant cruise speed
+    /// would miss; positions are the reference's, cross-track error left out.
     fn fly_ahead(
         &self,
         reference: &Trajectory,
-        mut state: UavState,
+        state: &UavState,
         horizon_s: f64,
     ) -> Vec<(f64, Point, f64)> {
-        let step = self.config.idstar.separation.step_s;
-        // A coarser integration than the flight's own: positions to a few centimetres
-        // are plenty against separation radii of metres.
-        let params = FlightParams {
-            max_step_s: (0.25 * step).max(self.config.flight.max_step_s),
-            ..self.config.flight.clone()
-        };
+        let f = &self.config.flight;
+        let (cruise, accel, rate) = (f.cruise_speed_mps, f.max_accel_mps2, f.max_turn_rate());
+        // Half the prediction step: a UAV crossing a tractor's path at right angles is
+        // within the radius for about a second, and the 0.5 s samples of the layer
+        // can straddle that.
+        let step = 0.5 * self.config.idstar.separation.step_s;
+        let h = (0.1 * step).max(1e-3);
+        let per_step = (step / h).round().max(1.0) as usize;
         let n = (horizon_s / step).ceil().max(0.0) as usize;
+        let len = reference.length();
+        let stops = reference.stops();
+        let (mut s, mut next_stop) = state.progress();
+        let mut v = state.speed_mps;
+        let mut heading = state.heading_rad;
+        let mut yaw_left_s = 0.0;
         let mut track = Vec::with_capacity(n + 1);
-        track.push((0.0, state.position, state.progress_m));
+        track.push((0.0, state.position, s));
         for k in 1..=n {
-            let outcome = flight::step(&params, Some(reference), &mut state, step);
-            track.push((k as f64 * step, state.position, state.progress_m));
-            if outcome == StepOutcome::Arrived {
+            for _ in 0..per_step {
+                if yaw_left_s > 0.0 {
+                    yaw_left_s -= h;
+                    continue;
+                }
+                let stop_s = stops.get(next_stop).map_or(len, |st| st.0);
+                let to_stop = (stop_s - s).max(0.0);
+                if to_stop <= 1e-9 && v <= 1e-9 {
+                    let Some(&(_, after)) = stops.get(next_stop) else {
+                        break;
+                    };
+                    yaw_left_s = crate::idstar::smoothing::wrap_angle(after - heading).abs() / rate;
+                    heading = after;
+                    next_stop += 1;
+                    continue;
+                }
+                v = cruise
+                    .min(v + accel * h)
+                    .min((2.0 * accel * to_stop).sqrt());
+                if to_stop <= v * h + 1e-9 {
+                    s = stop_s;
+                    v = 0.0;
+                    heading = reference.sample((s - 1e-6).max(0.0)).heading;
+                } else {
+                    s += v * h;
+                }
+            }
+            track.push((k as f64 * step, reference.sample(s).point, s));
+            if s >= len && v <= 1e-9 {
                 break;
             }
         }
@@ -1160,7 +1202,7 @@ impl Agent {
         let sep = &self.config.idstar.separation;
         let v = self.config.flight.cruise_speed_mps;
         let s_now = self.uav.progress_m;
-        let track = self.fly_ahead(&plan.trajectory, self.uav.clone(), sep.horizon_s);
+        let track = self.fly_ahead(&plan.trajectory, &self.uav, sep.horizon_s);
         let mut block: Option<(f64, f64)> = None;
         // Right of way: a lower id keeps its route and this UAV gives way to it; a
         // higher id gives way to this one, unless it is hovering.
@@ -1198,7 +1240,10 @@ impl Agent {
     // ----- escape -----
 
     /// The moving obstacles this UAV must keep away from: equipment, and the UAVs it
-    /// gives way to (lower ids, and any that hover) unless it has landed.
+    /// gives way to (lower ids, and any that hover) unless it has landed. A UAV that
+    /// should give way to this one but is about to come within its radius anyway (it
+    /// could not get out of the way in time, or creeps about in small escapes) is one
+    /// too: right of way does not extend to a collision.
     fn threats(&self) -> Vec<TrackedObstacle> {
         // A UAV done with its route has landed: others fly over it, equipment does not.
         let landed = self.state == AgentState::Done && self.escape.is_none();
@@ -1206,11 +1251,26 @@ impl Agent {
             .values()
             .filter(|t| match t.source {
                 ObstacleSource::Uav(_) if landed => false,
-                ObstacleSource::Uav(id) => id < self.config.uav || t.velocity.norm() <= 0.1,
+                ObstacleSource::Uav(id) => {
+                    id < self.config.uav || t.velocity.norm() <= 0.1 || self.closing_in(t)
+                }
                 ObstacleSource::Equipment(_) => true,
             })
             .cloned()
             .collect()
+    }
+
+    /// Whether `ob` and this UAV, both holding their velocities, come within `ob`'s
+    /// radius over the next [`EMERGENCY_HORIZON_S`].
+    fn closing_in(&self, ob: &TrackedObstacle) -> bool {
+        let cell = self.known.cell_size();
+        let v = self.uav.velocity();
+        let n = (EMERGENCY_HORIZON_S / EMERGENCY_STEP_S).ceil() as usize;
+        (0..=n).any(|k| {
+            let tau = k as f64 * EMERGENCY_STEP_S;
+            let p = self.uav.position + v * tau;
+            escape::predicted_distance(ob, cell, p, self.time_s + tau) < ob.radius_m
+        })
     }
 
     /// Starts an escape when a moving obstacle would reach the UAV where it holds
@@ -1304,16 +1364,35 @@ impl Agent {
         // A UAV that holds (unsafe, done, idle) hovers: the flight model stops it at
         // once, so a first escape starts from rest and yaws in place.
         let hovering = self.escape.is_none() || self.uav.speed_mps < 0.1 * f.cruise_speed_mps;
+        // A moving UAV's escape leads in along its heading before it turns, and that
+        // lead-in is not part of the timed search: when it meets a threat, stop and
+        // turn in place instead.
+        if !self.try_escape(threats, why, out, hovering) {
+            self.try_escape(threats, why, out, true);
+        }
+    }
+
+    /// One escape attempt of [`Agent::start_escape`], from rest (`hovering`) or at
+    /// speed; false only when the attempt at speed would meet a threat in time.
+    fn try_escape(
+        &mut self,
+        threats: &[TrackedObstacle],
+        why: &str,
+        out: &mut Vec<AgentOutput>,
+        hovering: bool,
+    ) -> bool {
+        let f = &self.config.flight;
         let query = escape::EscapeQuery {
             position: self.uav.position,
             now_s: self.time_s,
             speed_mps: f.cruise_speed_mps,
-            // Yaw half a turn in place, then accelerate to cruise.
-            // Past the distance it takes to reach cruise, a start from rest arrives
-            // v / 2a later than at cruise all along.
+            // The UAV yaws onto the escape at once (below), then accelerates to
+            // cruise: past the distance that takes, a start from rest arrives v / 2a
+            // later than at cruise all along. A later start would be no margin: the
+            // search would place the UAV behind where it is, which toward an
+            // oncoming threat is closer to it.
             start_delay_s: if hovering {
-                std::f64::consts::PI / f.max_turn_rate()
-                    + 0.5 * f.cruise_speed_mps / f.max_accel_mps2
+                0.5 * f.cruise_speed_mps / f.max_accel_mps2
             } else {
                 0.0
             },
@@ -1352,14 +1431,14 @@ impl Agent {
                 self.last_no_escape_warn_s = self.time_s;
                 tracing::warn!(uav = self.config.uav, t = self.time_s, at = ?self.uav.position, "no escape from a moving obstacle");
             }
-            return;
+            return true;
         };
         if path.len() < 2 {
             // Already where it may hold.
             if self.escape.is_some() {
                 self.finish_escape(out);
             }
-            return;
+            return true;
         }
         let margin = self.config.idstar.collision.margin_m;
         let mut leg = |a: Point, b: Point| map.distance().segment_clear(map.grid(), a, b, margin);
@@ -1383,6 +1462,15 @@ impl Agent {
             let tight = vec![crate::idstar::smoothing::CornerLimit::ArcMinimum; nodes.len()];
             self.smoother.smooth(&nodes, &tight, &mut leg).trajectory
         };
+        if !hovering {
+            let mut state = self.uav.clone();
+            state.restart_progress();
+            let track = self.fly_ahead(&trajectory, &state, self.config.escape_horizon_s);
+            if let Some((tau, _, d, source)) = self.first_conflict(&track, threats, true) {
+                tracing::debug!(uav = self.config.uav, t = self.time_s, obstacle = ?source, in_s = tau, predicted_m = d, "escape at speed meets a moving obstacle");
+                return false;
+            }
+        }
         if self.escape.is_none() {
             self.escape = Some(Escape {
                 saved: self.plan.take(),
@@ -1418,6 +1506,7 @@ impl Agent {
         self.install(version, trajectory, None);
         self.uav.restart_progress();
         self.set_state(AgentState::Replanning, why, out);
+        true
     }
 
     /// Back from an escape: a plan that came meanwhile, or the saved one, from here.
@@ -1549,7 +1638,11 @@ impl Agent {
         let lead_default = (2.5 * r_design).max(v * cfg.reaction_time_s);
         let approach = lead_default + 2.0 * r_design + vt;
         let on_detour = plan.detour.is_some_and(|(a, b)| s_now >= a && s_now < b);
-        let s_a = if !on_detour && block.0 - approach > s_now + cell {
+        // Back from an escape (or pushed aside), the UAV is off its trajectory: the
+        // detour must start where it is, or the flight model would cut straight
+        // across to the trajectory, through whatever lies between.
+        let off_track = (plan.trajectory.sample(s_now).point - self.uav.position).norm() > cell;
+        let s_a = if !on_detour && !off_track && block.0 - approach > s_now + cell {
             block.0 - approach
         } else {
             s_now
@@ -1704,7 +1797,7 @@ impl Agent {
                     .heading,
             );
         }
-        let track = self.fly_ahead(trajectory, state, self.config.escape_horizon_s);
+        let track = self.fly_ahead(trajectory, &state, self.config.escape_horizon_s);
         self.first_conflict(&track, &threats, true)
     }
 

@@ -38,6 +38,10 @@ pub struct EscapeQuery {
     pub max_length_m: f64,
 }
 
+/// Samples along a step that backs out of an obstacle's radius, each of which must be
+/// no closer to it than the step's start.
+const BACK_OUT_SAMPLES: usize = 4;
+
 /// Distance from `p` to obstacle `ob` predicted at time `t_s`, metres (to the nearest
 /// footprint square, or to the point of a UAV).
 pub fn predicted_distance(ob: &TrackedObstacle, cell_size: f64, p: Point, t_s: f64) -> f64 {
@@ -102,11 +106,22 @@ pub fn escape_path(
     // A step is clear when it ends outside every obstacle's radius, or, for an
     // obstacle the UAV is already inside (two hovering UAVs that drifted within each
     // other's separation radius), farther from it than where the step began: a UAV
-    // caught inside may only back out.
+    // caught inside may only back out: the distance must not fall below where the
+    // step began anywhere along it, or the step could pass through the obstacle as
+    // it comes the other way.
     let step_clear = |from: Point, t_from: f64, to: Point, t_to: f64| {
         obstacles.iter().all(|ob| {
             let d = predicted_distance(ob, s, to, t_to);
-            d >= ob.radius_m + slack || d > predicted_distance(ob, s, from, t_from) + 1e-9
+            if d >= ob.radius_m + slack {
+                return true;
+            }
+            let d0 = predicted_distance(ob, s, from, t_from);
+            d > d0 + 1e-9
+                && (1..BACK_OUT_SAMPLES).all(|k| {
+                    let f = k as f64 / BACK_OUT_SAMPLES as f64;
+                    let p = from + (to - from) * f;
+                    predicted_distance(ob, s, p, t_from + (t_to - t_from) * f) >= d0
+                })
         })
     };
     let holds =
@@ -315,6 +330,48 @@ mod tests {
         );
         let end = *dist.last().unwrap();
         assert!(end >= 8.0 + std::f64::consts::SQRT_2, "ends outside: {end}");
+    }
+
+    #[test]
+    fn a_uav_inside_an_oncoming_peers_radius_does_not_back_out_through_it() {
+        // A peer 2 m behind, coming on at 3 m/s, the UAV inside its 3 m radius:
+        // backing out is only away from where the peer will be, all along each step,
+        // never past it (in an orchard run a step whose end was farther than its
+        // start went through the peer).
+        let g = Grid::new(60, 20, 1.0).unwrap();
+        let d = DistanceField::new(&g);
+        let peer = TrackedObstacle {
+            source: ObstacleSource::Uav(3),
+            observed_s: 0.0,
+            position: Point::new(20.5, 10.5),
+            velocity: Vector::new(3.0, 0.0),
+            cells: Vec::new(),
+            radius_m: 3.0,
+        };
+        let at = Point::new(22.5, 10.5);
+        let q = EscapeQuery {
+            start_delay_s: 0.0,
+            ..query(at)
+        };
+        let path = escape_path(&g, &d, std::slice::from_ref(&peer), &q, &|_| false, &|_| {
+            true
+        })
+        .expect("an escape in the open");
+        let d0 = predicted_distance(&peer, 1.0, at, 0.0);
+        let mut len = 0.0;
+        for w in path.windows(2) {
+            for k in 1..=8 {
+                let f = k as f64 / 8.0;
+                let p = w[0] + (w[1] - w[0]) * f;
+                let t = (len + (w[1] - w[0]).norm() * f) / 6.0;
+                let dist = predicted_distance(&peer, 1.0, p, t);
+                assert!(
+                    dist >= d0.min(3.0) - 1e-9,
+                    "{p:?} at {t:.2} s is {dist:.2} m from the peer (started {d0:.2} m)"
+                );
+            }
+            len += (w[1] - w[0]).norm();
+        }
     }
 
     #[test]
