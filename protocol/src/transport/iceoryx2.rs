@@ -105,9 +105,11 @@ pub struct IceoryxOptions {
     /// which at 200 ms took half the CPU of a 3-UAV fleet.
     pub discovery_interval: Duration,
     /// Poll period of liveliness watches: how soon a dead process is seen gone
-    /// (1 s by default). Each poll lists the nodes of the prefix, and iceoryx2 reads
-    /// every node's details file (a whole config in TOML) to do it, about 0.4 ms a
-    /// node: at 200 ms the watches of an 8-UAV fleet took a fifth of its CPU.
+    /// (500 ms by default; a watch polls every 50 ms at first and after each
+    /// change, doubling up to this while nothing changes). Each poll lists the
+    /// nodes of the prefix, and iceoryx2 reads every node's details file (a whole
+    /// config in TOML) to do it, about 0.4 ms a node: at 200 ms the watches of an
+    /// 8-UAV fleet took a fifth of its CPU.
     pub liveliness_poll: Duration,
     /// Longest a publisher waits for one full subscriber queue before it drops the
     /// sample for that subscriber.
@@ -125,7 +127,7 @@ impl Default for IceoryxOptions {
             history: 8,
             initial_slice_len: 4096,
             discovery_interval: Duration::from_secs(10),
-            liveliness_poll: Duration::from_millis(1000),
+            liveliness_poll: Duration::from_millis(500),
             block_timeout: Duration::from_secs(10),
         }
     }
@@ -1023,8 +1025,10 @@ fn watch_loop(
     tx: Sender<LivelinessEvent>,
     stop: Arc<AtomicBool>,
 ) {
+    // Fast while tokens come and go (a fleet starting up), backing off to `poll`.
+    let mut wait = FAST_LIVELINESS_POLL.min(poll);
     while !stop.load(Ordering::SeqCst) {
-        std::thread::sleep(poll);
+        std::thread::sleep(wait);
         let now = match token_nodes(&config, &pattern) {
             Ok(n) => n,
             Err(e) => {
@@ -1043,9 +1047,17 @@ fn watch_loop(
                 return;
             }
         }
+        wait = if now.len() == alive.len() && now.keys().all(|k| alive.contains_key(k)) {
+            (wait * 2).min(poll)
+        } else {
+            FAST_LIVELINESS_POLL.min(poll)
+        };
         alive = now;
     }
 }
+
+/// First poll period of a liveliness watch, and again after each change.
+const FAST_LIVELINESS_POLL: Duration = Duration::from_millis(50);
 
 type UniqueNodeIdKey = ::iceoryx2::identifiers::UniqueNodeId;
 
