@@ -297,50 +297,67 @@ fn corridor_narrower_than_the_margin_is_reported_unsafe_and_not_flown() {
     assert_replays(&all);
 }
 
-#[test]
-fn two_uavs_crossing_keep_their_separation() {
-    let (w, h) = (120u32, 120u32);
-    let grid = Grid::new(w, h, 1.0).unwrap();
-    let world = TrueWorld::new(DynamicField::new(grid.clone(), 1.0));
-    let mk = |id: u32, from: Point, to: Point| {
-        let config = AgentConfig::new(id, 1.0, std::f64::consts::PI / 6.0, 1.5);
-        let d = to - from;
-        let mut a = Agent::new(config, grid.clone(), from, d.y.atan2(d.x)).unwrap();
-        a.handle(AgentInput::Plan(RoutePlan {
-            plan_version: 1,
-            route: vec![from, to],
-            critical_nodes: vec![],
-        }));
-        a
-    };
-    // Head-on along y = 60.5.
-    let mut a = mk(1, Point::new(10.5, 60.5), Point::new(110.5, 60.5));
-    let mut b = mk(2, Point::new(110.5, 60.5), Point::new(10.5, 60.5));
-    let sep = a.config().idstar.separation.separation_radius_m;
+/// An agent on `grid` (1 m cells, pi/6 turn limit, 1.5 m margin, so a 3 m separation
+/// radius) at `from`, facing `to`, with the straight route `from -> to`.
+fn straight_flight(grid: &Grid, id: u32, from: Point, to: Point) -> Agent {
+    let config = AgentConfig::new(id, 1.0, std::f64::consts::PI / 6.0, 1.5);
+    let d = to - from;
+    let mut a = Agent::new(config, grid.clone(), from, d.y.atan2(d.x)).unwrap();
+    a.handle(AgentInput::Plan(RoutePlan {
+        plan_version: 1,
+        route: vec![from, to],
+        critical_nodes: vec![],
+    }));
+    a
+}
+
+/// Flies two agents against each other, each told the other's position every tick;
+/// returns the closest they came, when and where, and every output.
+fn fly_pair(
+    a: &mut Agent,
+    b: &mut Agent,
+    world: &TrueWorld,
+    until: f64,
+) -> (f64, f64, Vec<AgentOutput>) {
     let (dt, mut t) = (0.05, 0.0);
-    let mut closest = f64::INFINITY;
-    let mut records = Vec::new();
-    while t < 60.0 && !(a.state() == AgentState::Done && b.state() == AgentState::Done) {
+    let (mut closest, mut at) = (f64::INFINITY, 0.0);
+    let mut outputs = Vec::new();
+    while t < until && !(a.state() == AgentState::Done && b.state() == AgentState::Done) {
         t += dt;
         let peer = |x: &Agent| PeerState {
             uav: x.config().uav,
             time_s: t - dt,
             position: x.uav().position,
             velocity: x.uav().velocity(),
-            landed: false,
+            landed: x.state() == AgentState::Done,
         };
-        let (pa, pb) = (peer(&a), peer(&b));
-        records.extend(a.handle(AgentInput::Peers(vec![pb])));
-        records.extend(b.handle(AgentInput::Peers(vec![pa])));
-        records.extend(a.tick(dt, &world, t));
-        records.extend(b.tick(dt, &world, t));
-        closest = closest.min((a.uav().position - b.uav().position).norm());
+        let (pa, pb) = (peer(a), peer(b));
+        outputs.extend(a.handle(AgentInput::Peers(vec![pb])));
+        outputs.extend(b.handle(AgentInput::Peers(vec![pa])));
+        outputs.extend(a.tick(dt, world, t));
+        outputs.extend(b.tick(dt, world, t));
+        let d = (a.uav().position - b.uav().position).norm();
+        if d < closest {
+            (closest, at) = (d, t);
+        }
     }
+    (closest, at, outputs)
+}
+
+#[test]
+fn two_uavs_crossing_keep_their_separation() {
+    let grid = Grid::new(120, 120, 1.0).unwrap();
+    let world = TrueWorld::new(DynamicField::new(grid.clone(), 1.0));
+    // Head-on along y = 60.5.
+    let mut a = straight_flight(&grid, 1, Point::new(10.5, 60.5), Point::new(110.5, 60.5));
+    let mut b = straight_flight(&grid, 2, Point::new(110.5, 60.5), Point::new(10.5, 60.5));
+    let sep = a.config().idstar.separation.separation_radius_m;
+    let (closest, at, records) = fly_pair(&mut a, &mut b, &world, 60.0);
     assert_eq!(a.state(), AgentState::Done);
     assert_eq!(b.state(), AgentState::Done);
     assert!(
         closest >= sep,
-        "came within {closest:.2} m (separation {sep} m)"
+        "came within {closest:.2} m at t = {at:.2} s (separation {sep} m)"
     );
     let replans = records
         .iter()
@@ -398,39 +415,6 @@ fn a_route_made_on_a_grown_crop_is_flown_once_the_crop_is_known() {
     );
 }
 
-/// Flies two agents against each other, each told the other's position every tick;
-/// returns the closest they came, when and where, and every output.
-fn fly_pair(
-    a: &mut Agent,
-    b: &mut Agent,
-    world: &TrueWorld,
-    until: f64,
-) -> (f64, f64, Vec<AgentOutput>) {
-    let (dt, mut t) = (0.05, 0.0);
-    let (mut closest, mut at) = (f64::INFINITY, 0.0);
-    let mut outputs = Vec::new();
-    while t < until && !(a.state() == AgentState::Done && b.state() == AgentState::Done) {
-        t += dt;
-        let peer = |x: &Agent| PeerState {
-            uav: x.config().uav,
-            time_s: t - dt,
-            position: x.uav().position,
-            velocity: x.uav().velocity(),
-            landed: x.state() == AgentState::Done,
-        };
-        let (pa, pb) = (peer(a), peer(b));
-        outputs.extend(a.handle(AgentInput::Peers(vec![pb])));
-        outputs.extend(b.handle(AgentInput::Peers(vec![pa])));
-        outputs.extend(a.tick(dt, world, t));
-        outputs.extend(b.tick(dt, world, t));
-        let d = (a.uav().position - b.uav().position).norm();
-        if d < closest {
-            (closest, at) = (d, t);
-        }
-    }
-    (closest, at, outputs)
-}
-
 #[test]
 fn two_uavs_head_on_in_an_alley_too_narrow_to_pass_keep_their_separation() {
     // Two tree rows leave an alley 5 m wide from x = 20 to x = 100: room for one UAV
@@ -442,22 +426,10 @@ fn two_uavs_head_on_in_an_alley_too_narrow_to_pass_keep_their_separation() {
         }
     }
     let world = TrueWorld::new(DynamicField::new(grid.clone(), 1.0));
-    let mk = |id: u32, from: Point, to: Point| {
-        let mut config = AgentConfig::new(id, 1.0, std::f64::consts::PI / 6.0, 1.5);
-        config.idstar.separation.separation_radius_m = 3.0;
-        let d = to - from;
-        let mut a = Agent::new(config, grid.clone(), from, d.y.atan2(d.x)).unwrap();
-        a.handle(AgentInput::Plan(RoutePlan {
-            plan_version: 1,
-            route: vec![from, to],
-            critical_nodes: vec![],
-        }));
-        a
-    };
     // uav-1 has the right of way and flies east down the alley; uav-2, coming west
     // down the same alley, must give way and cannot pass it inside.
-    let mut a = mk(1, Point::new(5.5, 19.5), Point::new(115.5, 19.5));
-    let mut b = mk(2, Point::new(115.5, 19.5), Point::new(5.5, 19.5));
+    let mut a = straight_flight(&grid, 1, Point::new(5.5, 19.5), Point::new(115.5, 19.5));
+    let mut b = straight_flight(&grid, 2, Point::new(115.5, 19.5), Point::new(5.5, 19.5));
     let sep = a.config().idstar.separation.separation_radius_m;
     let (closest, at, outputs) = fly_pair(&mut a, &mut b, &world, 120.0);
     assert_eq!(a.state(), AgentState::Done);
