@@ -42,8 +42,10 @@ fn transport_kind(bus: &BusArgs, scenario: Option<&Scenario>) -> TransportArg {
 }
 
 /// iceoryx2 sizes every process of a fleet must agree on: enough subscribers per
-/// topic for every agent, the coordinator, the recorder and a viewer.
-fn iceoryx_options(bus: &BusArgs, fleet: &FleetId, uavs: usize) -> IceoryxOptions {
+/// topic for every agent, the coordinator, the recorder and a viewer. `role` is the
+/// process's default zenoh mode, which says what it is (router: the coordinator,
+/// peer: an agent).
+fn iceoryx_options(bus: &BusArgs, fleet: &FleetId, uavs: usize, role: ZenohMode) -> IceoryxOptions {
     let mut o = match &bus.iceoryx_prefix {
         Some(p) => IceoryxOptions::with_prefix(p.clone()),
         None => IceoryxOptions::for_fleet(fleet),
@@ -52,8 +54,17 @@ fn iceoryx_options(bus: &BusArgs, fleet: &FleetId, uavs: usize) -> IceoryxOption
     o.max_publishers = o.max_publishers.max(n + 4);
     o.max_subscribers = o.max_subscribers.max(2 * n + 8);
     o.max_nodes = o.max_nodes.max(8 * n + 32);
+    if role == ZenohMode::Peer {
+        // An agent watches only the coordinator, whose loss ends its flight anyway;
+        // each poll reads every node's details (8 agents polling at 500 ms took 8 %
+        // of the fleet's CPU). The coordinator keeps the default to see agents go.
+        o.liveliness_poll = AGENT_LIVELINESS_POLL;
+    }
     o
 }
+
+/// Liveliness poll period of an agent over iceoryx2 (it still polls fast at first).
+const AGENT_LIVELINESS_POLL: Duration = Duration::from_secs(2);
 
 /// Opens the bus as `--transport` and the zenoh options say.
 pub fn open_bus(
@@ -89,7 +100,9 @@ pub fn open_bus(
                 .map(|d| d.as_millis().min(i64::MAX as u128) as i64);
             TransportConfig::Zenoh(o)
         }
-        TransportArg::Iceoryx2 => TransportConfig::Iceoryx2(iceoryx_options(bus, fleet, uavs)),
+        TransportArg::Iceoryx2 => {
+            TransportConfig::Iceoryx2(iceoryx_options(bus, fleet, uavs, default_mode))
+        }
     };
     transport::open(&config).context("cannot open the transport")
 }

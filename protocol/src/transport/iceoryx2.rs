@@ -105,11 +105,11 @@ pub struct IceoryxOptions {
     /// which at 200 ms took half the CPU of a 3-UAV fleet.
     pub discovery_interval: Duration,
     /// Poll period of liveliness watches: how soon a dead process is seen gone
-    /// (500 ms by default; a watch polls every 50 ms at first and after each
-    /// change, doubling up to this while nothing changes). Each poll lists the
-    /// nodes of the prefix, and iceoryx2 reads every node's details file (a whole
-    /// config in TOML) to do it, about 0.4 ms a node: at 200 ms the watches of an
-    /// 8-UAV fleet took a fifth of its CPU.
+    /// (500 ms by default; a watch polls every 50 ms at first, while no token
+    /// matches and after each change, doubling up to this while nothing changes).
+    /// Each poll lists the nodes of the prefix, and iceoryx2 reads every node's
+    /// details file (a whole config in TOML) to do it, about 0.4 ms a node: at
+    /// 200 ms the watches of an 8-UAV fleet took a fifth of its CPU.
     pub liveliness_poll: Duration,
     /// Longest a publisher waits for one full subscriber queue before it drops the
     /// sample for that subscriber.
@@ -1047,7 +1047,12 @@ fn watch_loop(
                 return;
             }
         }
-        wait = if now.len() == alive.len() && now.keys().all(|k| alive.contains_key(k)) {
+        // Fast too while nothing matches: a process waiting for another to appear
+        // (an agent for its coordinator) should not wait a long poll for it.
+        let settled = !now.is_empty()
+            && now.len() == alive.len()
+            && now.keys().all(|k| alive.contains_key(k));
+        wait = if settled {
             (wait * 2).min(poll)
         } else {
             FAST_LIVELINESS_POLL.min(poll)
