@@ -1158,9 +1158,9 @@ impl Agent {
     }
 
     /// The first point of `track` (from [`Agent::fly_ahead`]) where a threat is
-    /// predicted within its radius, as `(tau, progress, distance)`. With `from_inside`,
-    /// a threat already within its radius now counts only where the track comes
-    /// closer to it than it is now: leaving a radius is allowed.
+    /// predicted within its radius, as `(tau, progress, distance, threat)`. With
+    /// `from_inside`, a threat already within its radius now counts only where the
+    /// track comes closer to it than it is now: leaving a radius is allowed.
     fn first_conflict(
         &self,
         track: &[(f64, Point, f64)],
@@ -1183,8 +1183,8 @@ impl Agent {
         })
     }
 
-    /// Predicted conflicts with moving obstacles over the separation horizon, flown as
-    /// the flight model will fly the trajectory; replans (rate-limited) when one lies
+    /// Predicted conflicts with moving obstacles over the separation horizon, the
+    /// trajectory timed by [`Agent::fly_ahead`]; replans (rate-limited) when one lies
     /// ahead.
     fn check_moving(&mut self, out: &mut Vec<AgentOutput>) {
         if !matches!(self.state, AgentState::Flying | AgentState::Replanning)
@@ -1204,8 +1204,9 @@ impl Agent {
         let s_now = self.uav.progress_m;
         let track = self.fly_ahead(&plan.trajectory, &self.uav, sep.horizon_s);
         let mut block: Option<(f64, f64)> = None;
-        // Right of way: a lower id keeps its route and this UAV gives way to it; a
-        // higher id gives way to this one, unless it is hovering.
+        // Right of way (see `threats`): a lower id keeps its route and this UAV gives
+        // way to it; a higher id gives way to this one, unless it hovers or is about
+        // to come within the radius anyway.
         for ob in self.threats() {
             for &(tau, p, s_k) in &track {
                 let d =
@@ -1776,8 +1777,8 @@ impl Agent {
     }
 
     /// Where a candidate trajectory (starting at the UAV) first comes within a
-    /// threat's radius, flown by the flight model over the escape horizon; `yaw_first`
-    /// when the UAV hovers and will yaw onto it in place.
+    /// threat's radius, timed by [`Agent::fly_ahead`] over the escape horizon;
+    /// `yaw_first` when the UAV hovers and will yaw onto it in place.
     fn detour_conflict(
         &self,
         trajectory: &Trajectory,
