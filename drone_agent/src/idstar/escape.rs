@@ -334,10 +334,9 @@ mod tests {
 
     #[test]
     fn a_uav_inside_an_oncoming_peers_radius_does_not_back_out_through_it() {
-        // A peer 2 m behind, coming on at 3 m/s, the UAV inside its 3 m radius:
-        // backing out is only away from where the peer will be, all along each step,
-        // never past it (in an orchard run a step whose end was farther than its
-        // start went through the peer).
+        // A peer 2 m behind, coming on at 3 m/s, the UAV inside its 3 m radius: an
+        // escape exists, and it backs out only away from where the peer will be, all
+        // along each step.
         let g = Grid::new(60, 20, 1.0).unwrap();
         let d = DistanceField::new(&g);
         let peer = TrackedObstacle {
@@ -372,6 +371,33 @@ mod tests {
             }
             len += (w[1] - w[0]).norm();
         }
+    }
+
+    #[test]
+    fn no_back_out_step_passes_through_a_peer_coming_the_other_way() {
+        // The peer 1 m behind at 6 m/s, as fast as the UAV: every way out either
+        // loses distance along the step or goes through the peer. Judged by its end
+        // alone, the diagonal step to (20.5, 9.5) looked like backing out (the peer
+        // has passed by then), and the search returned that path through it (as a
+        // step did in an orchard run).
+        let g = Grid::new(60, 20, 1.0).unwrap();
+        let d = DistanceField::new(&g);
+        let peer = TrackedObstacle {
+            source: ObstacleSource::Uav(3),
+            observed_s: 0.0,
+            position: Point::new(20.5, 10.5),
+            velocity: Vector::new(6.0, 0.0),
+            cells: Vec::new(),
+            radius_m: 3.0,
+        };
+        let q = EscapeQuery {
+            start_delay_s: 0.0,
+            ..query(Point::new(21.5, 10.5))
+        };
+        let path = escape_path(&g, &d, std::slice::from_ref(&peer), &q, &|_| false, &|_| {
+            true
+        });
+        assert_eq!(path, None, "no escape through the peer");
     }
 
     #[test]
