@@ -13,8 +13,8 @@ use field_model::{Cell, Grid, Point};
 use protocol::log::{Recorder, RecorderHandle, RecorderOptions};
 use protocol::msg::{
     Barrier, Body, Clock, Coverage, FieldMap, FieldUpdate, FlightState, MessageRef, MissionPhase,
-    MissionStatus, MissionSummary, ObstacleMotion, Plan, PlanReason, PlanningRecord, Region,
-    ScenarioText, Step, Telemetry, UavCoverage, UavId, UavSummary,
+    MissionStatus, MissionSummary, ObstacleMotion, PeerFix, Plan, PlanReason, PlanningRecord,
+    Region, ScenarioText, Step, Telemetry, UavCoverage, UavId, UavSummary,
 };
 use protocol::topic::{self, FleetId, sender};
 use protocol::transport::{LivelinessEvent, Outbox, Subscription, Transport};
@@ -515,6 +515,14 @@ pub fn run(
                 .collect(),
             agents: live.clone(),
         };
+        // The telemetry that closed the previous tick, relayed to every agent.
+        let peers: Vec<PeerFix> = agents
+            .values()
+            .filter(|a| a.alive)
+            .filter_map(|a| a.last.as_ref())
+            .filter(|t| t.step.as_ref().is_some_and(|s| s.tick + 1 == tick))
+            .map(PeerFix::of)
+            .collect();
         out.send(
             t0,
             Clock {
@@ -525,6 +533,7 @@ pub fn run(
                     tick,
                     step_s: cfg.step_s,
                     barrier,
+                    peers,
                 }),
             },
         )?;

@@ -144,8 +144,6 @@ struct Inbox {
     reports: BTreeMap<UavId, BTreeMap<u64, Envelope>>,
     /// Per reporter: the highest sequence number received.
     report_seen: BTreeMap<UavId, u64>,
-    /// Per UAV: telemetry of each tick received.
-    peers: BTreeMap<UavId, BTreeMap<u64, Telemetry>>,
     clocks: BTreeMap<u64, (f64, f64, Step)>,
     phase: Option<MissionPhase>,
 }
@@ -203,15 +201,6 @@ fn accept(me: UavId, inbox: &mut Inbox, payload: &[u8]) {
                 .or_default()
                 .insert(seq, env.clone());
         }
-        Body::Telemetry(t) if t.uav != me => {
-            if let Some(step) = &t.step {
-                inbox
-                    .peers
-                    .entry(t.uav)
-                    .or_default()
-                    .insert(step.tick, t.clone());
-            }
-        }
         Body::Clock(c) => {
             if let Some(step) = &c.step {
                 inbox
@@ -251,18 +240,6 @@ fn missing(me: UavId, inbox: &Inbox, step: &Step) -> Option<String> {
             return Some(format!("obstacle report {seq} of uav-{reporter}"));
         }
     }
-    if step.tick > 1 {
-        for u in &b.agents {
-            if *u != me
-                && !inbox
-                    .peers
-                    .get(u)
-                    .is_some_and(|m| m.contains_key(&(step.tick - 1)))
-            {
-                return Some(format!("telemetry of uav-{u} for tick {}", step.tick - 1));
-            }
-        }
-    }
     None
 }
 
@@ -292,7 +269,6 @@ pub fn run(
                 topic::clock(fleet).as_pattern(),
                 topic::all_obstacles(fleet),
                 topic::field_update(fleet).as_pattern(),
-                topic::all_telemetry(fleet),
                 topic::status(fleet).as_pattern(),
             ],
         )?,
@@ -448,8 +424,14 @@ pub fn run(
         }
 
         let Some((t0, factor, step)) = inbox.clocks.get(&next_tick).cloned() else {
-            inputs.pump(me, &mut inbox, Duration::from_millis(50))?;
+            // Reports that came in while the tick was flown are applied before the
+            // wait, not when the next message happens to wake the agent.
+            inputs.pump(me, &mut inbox, Duration::ZERO)?;
             early.apply(&mut agent, &mut inbox, &mut out)?;
+            if !inbox.clocks.contains_key(&next_tick) {
+                inputs.pump(me, &mut inbox, Duration::from_millis(50))?;
+                early.apply(&mut agent, &mut inbox, &mut out)?;
+            }
             continue;
         };
         // Wait until the barrier is complete.
@@ -516,32 +498,20 @@ pub fn run(
             };
             handle(&mut out, &mut agent, AgentInput::Plan(plan), t0, &names)?;
         }
-        if step.tick > 1 {
-            let peers: Vec<PeerState> = step
-                .barrier
-                .agents
-                .iter()
-                .filter(|u| **u != me)
-                .filter_map(|u| {
-                    inbox
-                        .peers
-                        .get_mut(u)
-                        .and_then(|m| m.remove(&(step.tick - 1)))
-                })
-                .map(|t| PeerState {
-                    uav: t.uav,
-                    time_s: t0,
-                    position: pt(t.position),
-                    velocity: Vector::new(t.velocity[0], t.velocity[1]),
-                    landed: t.state == FlightState::Done,
-                })
-                .collect();
-            if !peers.is_empty() {
-                handle(&mut out, &mut agent, AgentInput::Peers(peers), t0, &names)?;
-            }
-            for m in inbox.peers.values_mut() {
-                m.retain(|k, _| *k >= step.tick);
-            }
+        let peers: Vec<PeerState> = step
+            .peers
+            .iter()
+            .filter(|p| p.uav != me && step.barrier.agents.contains(&p.uav))
+            .map(|p| PeerState {
+                uav: p.uav,
+                time_s: t0,
+                position: pt(p.position),
+                velocity: Vector::new(p.velocity[0], p.velocity[1]),
+                landed: p.state == FlightState::Done,
+            })
+            .collect();
+        if !peers.is_empty() {
+            handle(&mut out, &mut agent, AgentInput::Peers(peers), t0, &names)?;
         }
 
         // Pace to the time factor: simulated time does not run ahead of wall time x
@@ -740,19 +710,10 @@ impl EarlyReports {
     }
 
     /// Whether a report of `reporter` could still be preceded in barrier order by one
-    /// this agent has not received: some lower-id peer has not sent its telemetry for
-    /// the tick, or not every report that telemetry names has arrived.
-    fn may_be_preceded(&self, me: UavId, reporter: UavId, inbox: &Inbox) -> bool {
-        self.agents.iter().any(|&u| {
-            if u >= reporter || u == me {
-                return false;
-            }
-            let Some(t) = inbox.peers.get(&u).and_then(|m| m.get(&self.tick)) else {
-                return true;
-            };
-            let named = t.step.as_ref().and_then(|s| s.last_report_seq);
-            named.is_some_and(|n| inbox.report_seen.get(&u).is_none_or(|s| *s < n))
-        })
+    /// this agent has not received: some lower-id peer flies the tick too (until the
+    /// next clock names its last report, it may still send one).
+    fn may_be_preceded(&self, me: UavId, reporter: UavId) -> bool {
+        self.agents.iter().any(|&u| u < reporter && u != me)
     }
 
     /// Applies, in barrier order, every report received from the tick just flown.
@@ -798,7 +759,7 @@ impl EarlyReports {
                     );
                 }
             }
-            if self.snapshot.is_none() && !self.out_of_order && self.may_be_preceded(me, r, inbox) {
+            if self.snapshot.is_none() && !self.out_of_order && self.may_be_preceded(me, r) {
                 let began = Instant::now();
                 self.snapshot = Some((Box::new(agent.clone()), self.applied.clone()));
                 tracing::debug!(
@@ -1155,6 +1116,7 @@ mod tests {
                     .map(|e| (report_key(e).0, e.header.seq))
                     .collect(),
             },
+            peers: vec![],
         };
         early
             .commit(&mut agent, &mut inbox, &step, &mut out, 0.25)

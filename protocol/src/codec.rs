@@ -207,10 +207,11 @@ mod tests {
             other => panic!("expected a version mismatch, got {other:?}"),
         }
         let text = decode(&bytes).expect_err("mismatch").to_string();
-        assert!(
-            text.contains("version 2") && text.contains("version 1"),
-            "{text}"
+        let (theirs, ours) = (
+            format!("version {}", PROTOCOL_VERSION + 1),
+            format!("version {PROTOCOL_VERSION}"),
         );
+        assert!(text.contains(&theirs) && text.contains(&ours), "{text}");
     }
 
     #[test]

@@ -84,9 +84,10 @@ fn step() -> impl Strategy<Value = Step> {
         any::<u64>(),
         prop::collection::vec((any::<u32>(), any::<u64>()), 0..6),
         prop::collection::vec(any::<u32>(), 0..6),
+        prop::collection::vec(peer_fix(), 0..6),
     )
         .prop_map(
-            |(tick, step_s, plans, field_version, reports, agents)| Step {
+            |(tick, step_s, plans, field_version, reports, agents, peers)| Step {
                 tick,
                 step_s,
                 barrier: Barrier {
@@ -95,8 +96,20 @@ fn step() -> impl Strategy<Value = Step> {
                     reports,
                     agents,
                 },
+                peers,
             },
         )
+}
+
+fn peer_fix() -> impl Strategy<Value = PeerFix> {
+    (any::<u32>(), point(), point(), flight_state()).prop_map(|(uav, position, velocity, state)| {
+        PeerFix {
+            uav,
+            position,
+            velocity,
+            state,
+        }
+    })
 }
 
 fn bytes(max: usize) -> impl Strategy<Value = Vec<u8>> {

@@ -24,7 +24,7 @@ use crate::topic::{self, FleetId, Topic};
 
 /// Version of the wire format and message set. Bumped on every incompatible change;
 /// the codec refuses messages of another version with [`Error::VersionMismatch`].
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// A point in the field frame, `[x, y]` in metres.
 pub type Point = [f64; 2];
@@ -652,6 +652,36 @@ pub struct Step {
     pub step_s: f64,
     /// What every agent must have applied before it steps.
     pub barrier: Barrier,
+    /// Where each agent of the previous tick ended it, copied from its telemetry
+    /// (empty on tick 1): agents take their peers from here, so each hears one
+    /// message per tick instead of every peer's telemetry.
+    pub peers: Vec<PeerFix>,
+}
+
+/// A UAV at the end of a lock-step tick, as its telemetry said: what the others need
+/// to keep their separation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PeerFix {
+    /// The UAV.
+    pub uav: UavId,
+    /// Position, field frame, metres.
+    pub position: Point,
+    /// Velocity, m/s.
+    pub velocity: Vector,
+    /// What it was doing.
+    pub state: FlightState,
+}
+
+impl PeerFix {
+    /// The fix a telemetry message gives.
+    pub fn of(t: &Telemetry) -> Self {
+        Self {
+            uav: t.uav,
+            position: t.position,
+            velocity: t.velocity,
+            state: t.state,
+        }
+    }
 }
 
 /// What every agent must have applied before it steps: so all of them see the same
@@ -664,8 +694,8 @@ pub struct Barrier {
     pub field_version: u64,
     /// Per reporter, [`Header::seq`] of its latest obstacle report.
     pub reports: Vec<(UavId, u64)>,
-    /// UAVs taking part in this tick; each agent also waits for the previous tick's
-    /// telemetry of the others (their positions, for separation).
+    /// UAVs taking part in this tick (their positions at the end of the previous
+    /// one are [`Step::peers`]).
     pub agents: Vec<UavId>,
 }
 
