@@ -772,33 +772,42 @@ pub fn run(
                 .filter(|(_, c)| **c)
                 .map(|(i, _)| input.grid.cell(i))
                 .collect();
-            let t_call = Instant::now();
-            let result = replan_remainder(&input, &plan, id as usize, position, &done_cells);
-            let duration = t_call.elapsed().as_secs_f64();
-            let new_plan = match result {
+            // The replan and its record's encoding run at the lowest priority: they
+            // only hold up the next tick, while agents applying a sensed obstacle
+            // meanwhile must not queue behind them for a core.
+            let replan = protocol::sched::in_background("ega-replan", || {
+                let t_call = Instant::now();
+                let result = replan_remainder(&input, &plan, id as usize, position, &done_cells);
+                let duration_s = t_call.elapsed().as_secs_f64();
+                result.map(|new_plan| {
+                    let call = RemainderCall {
+                        input: input.clone(),
+                        previous: plan.clone(),
+                        uav: id as usize,
+                        position,
+                        covered: region_of(&done_cells),
+                    };
+                    let record = protocol::codec::encode_value(&call).and_then(|inputs| {
+                        Ok(PlanningRecord {
+                            planner: EGA_REMAINDER_PLANNER.to_string(),
+                            call_id: calls,
+                            uav: Some(id),
+                            inputs,
+                            outputs: protocol::codec::encode_value(&new_plan)?,
+                            duration_s,
+                        })
+                    });
+                    (new_plan, record)
+                })
+            });
+            let (new_plan, record) = match replan {
                 Ok(p) => p,
                 Err(e) => {
                     tracing::warn!(uav = id, "remainder replan failed: {e}");
                     continue;
                 }
             };
-            let call = RemainderCall {
-                input: input.clone(),
-                previous: plan.clone(),
-                uav: id as usize,
-                position,
-                covered: region_of(&done_cells),
-            };
-            record(
-                &mut out,
-                sim_s,
-                EGA_REMAINDER_PLANNER,
-                calls,
-                Some(id),
-                &call,
-                &new_plan,
-                duration,
-            )?;
+            out.send(sim_s, record?)?;
             calls += 1;
             global_replans += 1;
             if let Some(np) = new_plan {

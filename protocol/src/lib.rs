@@ -59,6 +59,7 @@ pub mod codec;
 pub mod error;
 pub mod log;
 pub mod msg;
+pub mod sched;
 pub mod topic;
 pub mod transport;
 
