@@ -16,7 +16,7 @@
 //! [`FRAME`], the field frame in metres; the grid's cell values are the field map's
 //! (1 free, 0 obstacle), field name `free`.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 
 use base64::Engine as _;
 use serde_json::{Value, json};
@@ -104,6 +104,10 @@ struct Track {
 pub struct FoxgloveState {
     map: Option<FieldMap>,
     poses: BTreeMap<UavId, Pose>,
+    /// The UAVs that reported at `round_time`, and whether their poses are written.
+    round: BTreeSet<UavId>,
+    round_time: f64,
+    round_written: bool,
     tracks: HashMap<UavId, Track>,
 }
 
@@ -227,6 +231,21 @@ impl FoxgloveState {
         Self::default()
     }
 
+    /// Every UAV's latest pose.
+    fn poses_message(&self, ts: &Value) -> FoxgloveMessage {
+        FoxgloveMessage {
+            topic: TOPIC_UAV_POSES,
+            schema: POSES_IN_FRAME,
+            json: json!({
+                "timestamp": ts,
+                "frame_id": FRAME,
+                "poses": self.poses.values()
+                    .map(|p| pose(p.position[0], p.position[1], p.altitude_m, p.heading_rad))
+                    .collect::<Vec<_>>(),
+            }),
+        }
+    }
+
     fn cell_size(&self) -> f64 {
         self.map.as_ref().map(|m| m.cell_size_m).unwrap_or(1.0)
     }
@@ -287,26 +306,34 @@ impl FoxgloveState {
                 self.grid(&ts).into_iter().collect()
             }
             Body::Telemetry(t) => {
-                self.poses.insert(
-                    t.uav,
-                    Pose {
-                        position: t.position,
-                        altitude_m: t.altitude_m,
-                        heading_rad: t.heading_rad,
-                    },
-                );
-                let poses = json!({
-                    "timestamp": ts,
-                    "frame_id": FRAME,
-                    "poses": self.poses.values()
-                        .map(|p| pose(p.position[0], p.position[1], p.altitude_m, p.heading_rad))
-                        .collect::<Vec<_>>(),
-                });
-                let mut out = vec![FoxgloveMessage {
-                    topic: TOPIC_UAV_POSES,
-                    schema: POSES_IN_FRAME,
-                    json: poses,
-                }];
+                // All poses go out once per tick, when every UAV has reported at that
+                // instant (with each telemetry message the log grew with the square of
+                // the fleet). A round still unwritten when the next instant begins
+                // (a UAV fell silent) goes out then; a UAV's last telemetry at once.
+                let mut out = Vec::new();
+                let at = envelope.header.sim_time_s;
+                if at != self.round_time {
+                    if !self.round.is_empty() && !self.round_written {
+                        out.push(self.poses_message(&ts));
+                    }
+                    self.round.clear();
+                    self.round_time = at;
+                    self.round_written = false;
+                }
+                let pose = Pose {
+                    position: t.position,
+                    altitude_m: t.altitude_m,
+                    heading_rad: t.heading_rad,
+                };
+                if self.poses.insert(t.uav, pose).is_none() {
+                    self.round_written = false;
+                }
+                self.round.insert(t.uav);
+                let last = t.step.as_ref().is_some_and(|s| s.last);
+                if last || (!self.round_written && self.round.len() >= self.poses.len()) {
+                    self.round_written = true;
+                    out.push(self.poses_message(&ts));
+                }
                 let track = self.tracks.entry(t.uav).or_default();
                 if track.points.last() != Some(&t.position) {
                     track.points.push(t.position);
@@ -404,6 +431,59 @@ impl FoxgloveState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn telemetry(stamper: &mut crate::msg::Stamper, uav: UavId, t: f64) -> Envelope {
+        stamper.stamp_at(
+            t,
+            1,
+            crate::msg::Telemetry {
+                uav,
+                position: [t, uav as f64],
+                altitude_m: 3.0,
+                velocity: [1.0, 0.0],
+                heading_rad: 0.0,
+                battery: 1.0,
+                plan_version: 1,
+                progress_m: t,
+                covered: Region::new(),
+                state: crate::msg::FlightState::Flying,
+                min_clearance_m: 5.0,
+                distance_m: t,
+                energy_j: 0.0,
+                step: None,
+            },
+        )
+    }
+
+    /// Poses written for each telemetry message received: how many poses each holds.
+    fn poses_written(state: &mut FoxgloveState, envelopes: &[Envelope]) -> Vec<usize> {
+        envelopes
+            .iter()
+            .flat_map(|e| state.on_envelope(e))
+            .filter(|m| m.topic == TOPIC_UAV_POSES)
+            .map(|m| m.json["poses"].as_array().map_or(0, Vec::len))
+            .collect()
+    }
+
+    #[test]
+    fn poses_go_out_once_per_round_and_keep_going_when_a_uav_falls_silent() {
+        let fleet = crate::topic::FleetId::new("fox").expect("fleet id");
+        let mut stamper = crate::msg::Stamper::new(&fleet, "uav-0").expect("stamper");
+        let mut state = FoxgloveState::new();
+        // The first tick introduces the UAVs one by one.
+        let first: Vec<Envelope> = (0..3).map(|u| telemetry(&mut stamper, u, 0.25)).collect();
+        assert_eq!(poses_written(&mut state, &first), vec![1, 2, 3]);
+        // Then one message per tick with all three.
+        let second: Vec<Envelope> = (0..3).map(|u| telemetry(&mut stamper, u, 0.5)).collect();
+        assert_eq!(poses_written(&mut state, &second), vec![3]);
+        // uav-2 falls silent: the round never completes, and poses still go out once
+        // per tick, when uav-0 reports again.
+        let rest: Vec<Envelope> = [0.75, 1.0, 1.25]
+            .iter()
+            .flat_map(|&t| [telemetry(&mut stamper, 0, t), telemetry(&mut stamper, 1, t)])
+            .collect();
+        assert_eq!(poses_written(&mut state, &rest), vec![3, 3]);
+    }
 
     #[test]
     fn embedded_schemas_are_the_published_json() {
