@@ -11,6 +11,12 @@ use crate::error::{Error, Result};
 use crate::topic::{self, FleetId};
 use crate::transport::{Subscription, Transport};
 
+/// How late the recorder may take a message: it collects them on this period where
+/// the bus would otherwise wake it for each one (iceoryx2), staying off the cores
+/// while a sensed obstacle is being delivered to the fleet. Well under one
+/// subscriber queue's worth of any one publisher's messages on a topic.
+pub const RECORDER_LATENCY: Duration = Duration::from_millis(2);
+
 /// How a recorder runs.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RecorderOptions {
@@ -88,7 +94,7 @@ impl Recorder {
         options: RecorderOptions,
     ) -> Result<RecorderHandle> {
         let path = path.as_ref().to_owned();
-        let subscription = transport.subscribe(&topic::all(fleet))?;
+        let subscription = transport.subscribe_batched(&topic::all(fleet), RECORDER_LATENCY)?;
         let writer = LogWriter::create(&path, fleet, &options.log)?;
         let token = match &options.token_name {
             Some(name) => Some(transport.declare_token(&topic::liveliness(fleet, name)?)?),
@@ -128,7 +134,7 @@ impl Recorder {
         options: RecorderOptions,
         stop: &AtomicBool,
     ) -> Result<LogStats> {
-        let subscription = transport.subscribe(&topic::all(fleet))?;
+        let subscription = transport.subscribe_batched(&topic::all(fleet), RECORDER_LATENCY)?;
         let writer = LogWriter::create(path, fleet, &options.log)?;
         let _token = match &options.token_name {
             Some(name) => Some(transport.declare_token(&topic::liveliness(fleet, name)?)?),

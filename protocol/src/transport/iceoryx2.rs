@@ -420,6 +420,52 @@ impl IceoryxTransport {
     }
 }
 
+impl IceoryxTransport {
+    /// A subscription thread for `patterns`; `batch` collects samples on a period
+    /// instead of waking for each.
+    fn subscribe_with(
+        &self,
+        patterns: &[Pattern],
+        batch: Option<Duration>,
+    ) -> Result<Subscription> {
+        let first = super::first_pattern(patterns)?;
+        let patterns = Patterns(patterns.to_vec());
+        let (tx, rx) = channel();
+        let (ready_tx, ready_rx) = sync_channel::<Result<()>>(1);
+        let stop = Arc::new(AtomicBool::new(false));
+        let inner = self.inner.clone();
+        let thread_patterns = patterns.clone();
+        let thread_stop = stop.clone();
+        let handle = std::thread::Builder::new()
+            .name("iox2-subscription".into())
+            .spawn(move || {
+                match SubscriptionThread::start(inner, thread_patterns, tx, thread_stop, batch) {
+                    Ok(s) => {
+                        let _ = ready_tx.send(Ok(()));
+                        s.run();
+                    }
+                    Err(e) => {
+                        let _ = ready_tx.send(Err(e));
+                    }
+                }
+            })
+            .map_err(|e| err("start a subscription thread", e))?;
+        let started = ready_rx.recv().map_err(|_| {
+            err(
+                format!("subscribe to {patterns}"),
+                "the thread died while starting",
+            )
+        })?;
+        let guard = ThreadGuard {
+            stop,
+            handle: Some(handle),
+            inner: self.inner.clone(),
+        };
+        started?;
+        Ok(Subscription::new(first, rx, Box::new(guard)))
+    }
+}
+
 impl Drop for IceoryxTransport {
     fn drop(&mut self) {
         self.inner.stop.store(true, Ordering::SeqCst);
@@ -488,7 +534,8 @@ struct Connected {
     /// delivered that many times, as separate subscriptions would.
     copies: usize,
     subscriber: SliceSubscriber,
-    listener: Listener<Svc>,
+    /// Wakes the subscription when a sample arrives; none for a batched one.
+    listener: Option<Listener<Svc>>,
     _event: EventService<Svc>,
     _service: PubSubService<Svc, [u8], ()>,
 }
@@ -534,6 +581,8 @@ struct SubscriptionThread {
     known: HashSet<String>,
     tx: Sender<Delivery>,
     stop: Arc<AtomicBool>,
+    /// Collect samples every this often instead of waking for each one.
+    batch: Option<Duration>,
 }
 
 impl SubscriptionThread {
@@ -542,6 +591,7 @@ impl SubscriptionThread {
         patterns: Patterns,
         tx: Sender<Delivery>,
         stop: Arc<AtomicBool>,
+        batch: Option<Duration>,
     ) -> Result<Self> {
         let control = open_control(&lock(&inner.node))?;
         let control_listener = control
@@ -563,6 +613,7 @@ impl SubscriptionThread {
             known: HashSet::new(),
             tx,
             stop,
+            batch,
         };
         let mut initial: Vec<String> = s
             .patterns
@@ -619,10 +670,15 @@ impl SubscriptionThread {
             .buffer_size(o.subscriber_buffer)
             .create()
             .map_err(|e| err(format!("create a subscriber on {name}"), e))?;
-        let listener = event
-            .listener_builder()
-            .create()
-            .map_err(|e| err(format!("create a listener on {name}"), e))?;
+        let listener = match self.batch {
+            Some(_) => None,
+            None => Some(
+                event
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| err(format!("create a listener on {name}"), e))?,
+            ),
+        };
         self.known.insert(name.to_owned());
         self.connected.push(Connected {
             topic: name.to_owned(),
@@ -731,18 +787,21 @@ impl SubscriptionThread {
         let _control_guard = waitset
             .attach_notification(&self.control_listener)
             .map_err(|e| err("attach the control listener", e))?;
-        let guards = self
-            .connected
-            .iter()
-            .map(|c| waitset.attach_notification(&c.listener))
-            .collect::<std::result::Result<Vec<_>, _>>()
-            .map_err(|e| err("attach a topic listener", e))?;
-        let index: HashMap<WaitSetAttachmentId<Svc>, usize> = guards
-            .iter()
-            .enumerate()
-            .map(|(i, g)| (WaitSetAttachmentId::from_guard(g), i))
-            .collect();
-        let mut timeout = TICK;
+        let mut guards = Vec::new();
+        let mut index: HashMap<WaitSetAttachmentId<Svc>, usize> = HashMap::new();
+        for (i, c) in self.connected.iter().enumerate() {
+            if let Some(l) = &c.listener {
+                let g = waitset
+                    .attach_notification(l)
+                    .map_err(|e| err("attach a topic listener", e))?;
+                index.insert(WaitSetAttachmentId::from_guard(&g), i);
+                guards.push(g);
+            }
+        }
+        // A batched subscription wakes only on its period (and the control events)
+        // and then drains every topic.
+        let period = self.batch.unwrap_or(TICK);
+        let mut timeout = period;
         let mut last_sweep = Instant::now();
         let mut fired = vec![false; self.connected.len()];
         loop {
@@ -763,7 +822,10 @@ impl SubscriptionThread {
                     timeout,
                 )
                 .map_err(|e| err("wait for samples", e))?;
-            let sweep = !woken || timeout.is_zero() || last_sweep.elapsed() >= SWEEP_PERIOD;
+            let sweep = !woken
+                || timeout.is_zero()
+                || self.batch.is_some()
+                || last_sweep.elapsed() >= SWEEP_PERIOD;
             if sweep {
                 last_sweep = Instant::now();
             }
@@ -775,8 +837,10 @@ impl SubscriptionThread {
             });
             let mut notified = vec![false; self.connected.len()];
             for (i, c) in self.connected.iter().enumerate() {
-                if sweep || fired[i] {
-                    settled &= take_notifications(&c.listener, |_| notified[i] = true);
+                if let Some(l) = &c.listener
+                    && (sweep || fired[i])
+                {
+                    settled &= take_notifications(l, |_| notified[i] = true);
                 }
             }
             // Samples are sent before their notification: those of every notified
@@ -785,7 +849,7 @@ impl SubscriptionThread {
                 return Ok(None);
             }
             // A listener still busy may hold the stale mark: look again at once.
-            timeout = if settled { TICK } else { Duration::ZERO };
+            timeout = if settled { period } else { Duration::ZERO };
             if let Some(d) = discovery {
                 if rescan {
                     d.rescan_now();
@@ -1139,41 +1203,15 @@ impl Transport for IceoryxTransport {
 
     /// One subscription thread (and one `WaitSet`) for all the patterns.
     fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
-        let first = super::first_pattern(patterns)?;
-        let patterns = Patterns(patterns.to_vec());
-        let (tx, rx) = channel();
-        let (ready_tx, ready_rx) = sync_channel::<Result<()>>(1);
-        let stop = Arc::new(AtomicBool::new(false));
-        let inner = self.inner.clone();
-        let thread_patterns = patterns.clone();
-        let thread_stop = stop.clone();
-        let handle = std::thread::Builder::new()
-            .name("iox2-subscription".into())
-            .spawn(move || {
-                match SubscriptionThread::start(inner, thread_patterns, tx, thread_stop) {
-                    Ok(s) => {
-                        let _ = ready_tx.send(Ok(()));
-                        s.run();
-                    }
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(e));
-                    }
-                }
-            })
-            .map_err(|e| err("start a subscription thread", e))?;
-        let started = ready_rx.recv().map_err(|_| {
-            err(
-                format!("subscribe to {patterns}"),
-                "the thread died while starting",
-            )
-        })?;
-        let guard = ThreadGuard {
-            stop,
-            handle: Some(handle),
-            inner: self.inner.clone(),
-        };
-        started?;
-        Ok(Subscription::new(first, rx, Box::new(guard)))
+        self.subscribe_with(patterns, None)
+    }
+
+    /// Without listeners: publishers do not notify it, and its thread wakes every
+    /// `latency` to collect what its queues hold. A recorder woken by every message
+    /// wakes twice per message (its thread, then the reader), when the fleet's own
+    /// receivers need the cores most.
+    fn subscribe_batched(&self, pattern: &Pattern, latency: Duration) -> Result<Subscription> {
+        self.subscribe_with(std::slice::from_ref(pattern), Some(latency))
     }
 
     fn declare_token(&self, key: &Topic) -> Result<LivelinessToken> {

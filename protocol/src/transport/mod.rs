@@ -315,6 +315,14 @@ pub trait Transport: Send + Sync {
         fan_in(self, patterns)
     }
 
+    /// [`Transport::subscribe`] for a reader that can take its messages up to
+    /// `latency` late (a log recorder): a backend whose every delivery wakes a
+    /// thread may collect them on that period instead. Nothing is dropped either way.
+    fn subscribe_batched(&self, pattern: &Pattern, latency: Duration) -> Result<Subscription> {
+        let _ = latency;
+        self.subscribe(pattern)
+    }
+
     /// Declares that this process will publish on `topic`, so subscribers can connect
     /// before the first message rather than on it. A backend that discovers topics by
     /// scanning (iceoryx2) would otherwise deliver a topic's first message only after
@@ -372,6 +380,9 @@ impl<T: Transport + ?Sized> Transport for Arc<T> {
     fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
         (**self).subscribe_many(patterns)
     }
+    fn subscribe_batched(&self, pattern: &Pattern, latency: Duration) -> Result<Subscription> {
+        (**self).subscribe_batched(pattern, latency)
+    }
     fn advertise(&self, topic: &Topic) -> Result<()> {
         (**self).advertise(topic)
     }
@@ -395,6 +406,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
     }
     fn subscribe_many(&self, patterns: &[Pattern]) -> Result<Subscription> {
         (**self).subscribe_many(patterns)
+    }
+    fn subscribe_batched(&self, pattern: &Pattern, latency: Duration) -> Result<Subscription> {
+        (**self).subscribe_batched(pattern, latency)
     }
     fn advertise(&self, topic: &Topic) -> Result<()> {
         (**self).advertise(topic)
