@@ -233,6 +233,39 @@ fn per_publisher_order(backend: &str) {
     }
 }
 
+/// A batched subscription (the recorder's) receives every message, in order per
+/// publisher, on topics made after it too, through bursts longer than its queue.
+fn batched_subscription(backend: &str) {
+    let fx = Fixture::new(backend, "batched");
+    let fl = fleet(backend, "batched");
+    let sub_side = fx.hub_or_endpoint();
+    let pub_side = fx.endpoint();
+    let sub = sub_side
+        .subscribe_batched(&topic::all(&fl), Duration::from_millis(2))
+        .expect("subscribes");
+    let (a, b) = (topic::telemetry(&fl, 1), topic::plan(&fl, 2));
+    sync(pub_side.as_ref(), &sub, &a);
+    sync(pub_side.as_ref(), &sub, &b);
+    const N: u32 = 500;
+    for i in 0..N {
+        pub_side.publish(&a, &numbered(i, 32)).expect("publishes");
+        if i % 5 == 0 {
+            pub_side
+                .publish(&b, &numbered(N + i, 32))
+                .expect("publishes");
+        }
+    }
+    let got = receive(&sub, (N + N / 5) as usize);
+    let on = |t: &Topic| -> Vec<u32> {
+        got.iter()
+            .filter(|(topic, _)| topic == t.as_str())
+            .map(|(_, p)| index_of(p))
+            .collect()
+    };
+    assert_eq!(on(&a), (0..N).collect::<Vec<_>>());
+    assert_eq!(on(&b), (0..N).step_by(5).map(|i| N + i).collect::<Vec<_>>());
+}
+
 fn pattern_subscription(backend: &str) {
     let fx = Fixture::new(backend, "pattern");
     let fl = fleet(backend, "pattern");
@@ -639,6 +672,10 @@ macro_rules! suite {
             #[test]
             fn per_publisher_order() {
                 super::per_publisher_order(stringify!($backend));
+            }
+            #[test]
+            fn batched_subscription() {
+                super::batched_subscription(stringify!($backend));
             }
             #[test]
             fn pattern_subscription() {
