@@ -697,12 +697,13 @@ impl SubscriptionThread {
 
     /// Moves every queued sample into the channel; false once the Subscription is gone.
     fn drain(&self) -> bool {
-        self.drain_some(|_| true)
+        self.drain_some(|_| true, |_| {})
     }
 
     /// [`SubscriptionThread::drain`] of the connected topics `which` selects (by
-    /// index): a receive on an empty subscriber still visits its publishers.
-    fn drain_some(&self, which: impl Fn(usize) -> bool) -> bool {
+    /// index), calling `got` with the index of each topic that had samples. A
+    /// receive on an empty subscriber only reads shared memory (no syscall).
+    fn drain_some(&self, which: impl Fn(usize) -> bool, mut got: impl FnMut(usize)) -> bool {
         for (i, c) in self.connected.iter().enumerate() {
             if !which(i) {
                 continue;
@@ -710,6 +711,7 @@ impl SubscriptionThread {
             loop {
                 match c.subscriber.receive() {
                     Ok(Some(sample)) => {
+                        got(i);
                         let d = Delivery {
                             topic: c.topic.clone(),
                             payload: sample.payload().to_vec(),
@@ -773,20 +775,24 @@ impl SubscriptionThread {
     ///
     /// A wake-up takes the pending notifications of the listeners the WaitSet
     /// reported and drains their topics. At most every [`SWEEP_PERIOD`], and at
-    /// every tick without a wake-up, it sweeps every listener and topic instead: an
-    /// iceoryx2 0.10 listener that receives a notification while `try_wait` runs is
-    /// left marked "notified" with its socket already emptied, and notifiers then
-    /// skip the socket write, so the WaitSet would not see that listener again.
-    /// Calling `try_wait` until it reports nothing clears the mark. Sweeping at every
-    /// wake-up cost a syscall per listener: a third of an 8-UAV fleet's CPU.
+    /// every tick without a wake-up, it sweeps every topic too: an iceoryx2 0.10
+    /// listener that receives a notification while `try_wait` runs can be left
+    /// marked "notified" with its socket already emptied, and notifiers then skip
+    /// the socket write, so the WaitSet would not see that listener again. A sweep
+    /// receives from every topic (shared memory only) and takes the notifications
+    /// (`try_wait` until it reports nothing, which clears the mark) only of the
+    /// listeners whose topic held samples the WaitSet did not report. Taking every
+    /// listener's notifications at each sweep cost several syscalls per listener,
+    /// and with one or two messages per tick nearly every wake-up was a sweep.
     fn wait_for_new_services(&self, discovery: Option<&Discovery>) -> Result<Option<Vec<String>>> {
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Svc>()
             .map_err(|e| err("create a waitset", e))?;
-        let _control_guard = waitset
+        let control_guard = waitset
             .attach_notification(&self.control_listener)
             .map_err(|e| err("attach the control listener", e))?;
+        let control_id = WaitSetAttachmentId::from_guard(&control_guard);
         let mut guards = Vec::new();
         let mut index: HashMap<WaitSetAttachmentId<Svc>, usize> = HashMap::new();
         for (i, c) in self.connected.iter().enumerate() {
@@ -810,11 +816,14 @@ impl SubscriptionThread {
             }
             fired.fill(false);
             let mut woken = false;
+            let mut control = false;
             waitset
                 .wait_and_process_once_with_timeout(
                     |id| {
                         woken = true;
-                        if let Some(&i) = index.get(&id) {
+                        if id == control_id {
+                            control = true;
+                        } else if let Some(&i) = index.get(&id) {
                             fired[i] = true;
                         }
                         CallbackProgression::Continue
@@ -830,23 +839,34 @@ impl SubscriptionThread {
                 last_sweep = Instant::now();
             }
             let mut rescan = false;
-            let mut settled = take_notifications(&self.control_listener, |id| {
-                if id == SERVICE_CREATED {
-                    rescan = true;
-                }
-            });
-            let mut notified = vec![false; self.connected.len()];
+            let mut settled = true;
+            if control || sweep {
+                settled &= take_notifications(&self.control_listener, |id| {
+                    if id == SERVICE_CREATED {
+                        rescan = true;
+                    }
+                });
+            }
             for (i, c) in self.connected.iter().enumerate() {
                 if let Some(l) = &c.listener
-                    && (sweep || fired[i])
+                    && fired[i]
                 {
-                    settled &= take_notifications(l, |_| notified[i] = true);
+                    settled &= take_notifications(l, |_| {});
                 }
             }
-            // Samples are sent before their notification: those of every notified
-            // topic are queued. A sweep drains every topic.
-            if !self.drain_some(|i| sweep || notified[i] || fired[i]) {
+            // Samples are sent before their notification: those of every reported
+            // topic are queued. A sweep drains every topic, and a topic that held
+            // samples the WaitSet did not report may have its listener marked.
+            let mut unreported = vec![false; self.connected.len()];
+            if !self.drain_some(|i| sweep || fired[i], |i| unreported[i] |= !fired[i]) {
                 return Ok(None);
+            }
+            for (i, c) in self.connected.iter().enumerate() {
+                if let Some(l) = &c.listener
+                    && unreported[i]
+                {
+                    settled &= take_notifications(l, |_| {});
+                }
             }
             // A listener still busy may hold the stale mark: look again at once.
             timeout = if settled { period } else { Duration::ZERO };
