@@ -489,6 +489,9 @@ pub fn run(
     let mut sim_s = 0.0;
     let mut reassigned: BTreeSet<UavId> = BTreeSet::new();
     let mut last_progress_log = Instant::now();
+    // Wall time of the first tick: tick k is released no earlier than its
+    // simulated start / time factor after it.
+    let mut pace: Option<Instant> = None;
 
     // 3. Lock-step ticks.
     loop {
@@ -523,6 +526,7 @@ pub fn run(
             .filter(|t| t.step.as_ref().is_some_and(|s| s.tick + 1 == tick))
             .map(PeerFix::of)
             .collect();
+        pace_to(&mut pace, t0, cfg.time_factor, stop)?;
         out.send(
             t0,
             Clock {
@@ -1111,6 +1115,34 @@ pub fn run(
         })?;
     }
     Ok(report)
+}
+
+/// Sleeps until simulated time `t0` is due at `factor` x wall time since the first
+/// tick (`pace`): the clock, and so the fleet, does not run ahead of the time factor.
+/// Outcomes do not depend on it, only the wall duration does. Agents fly a tick as
+/// soon as it is released, so all of them fly it together and wait for the next one
+/// where they apply each other's reports as they come.
+fn pace_to(
+    pace: &mut Option<Instant>,
+    t0: f64,
+    factor: f64,
+    stop: &AtomicBool,
+) -> Result<(), RunError> {
+    let anchor = *pace.get_or_insert_with(Instant::now);
+    if !(factor.is_finite() && factor > 0.0) {
+        return Ok(());
+    }
+    let due = anchor + Duration::from_secs_f64(t0 / factor);
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            return Err(RunError::Stopped);
+        }
+        let now = Instant::now();
+        if now >= due {
+            return Ok(());
+        }
+        std::thread::sleep((due - now).min(Duration::from_millis(50)));
+    }
 }
 
 /// The inputs of one remainder replan, as recorded for `replay --verify`.

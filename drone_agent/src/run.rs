@@ -3,7 +3,7 @@
 //!
 //! This is the only part of the crate that touches the bus and the wall clock. Every
 //! tick it waits until it holds what the clock's barrier names, applies it in a fixed
-//! order, paces itself to the time factor, flies `step_s` of simulated time in fixed
+//! order, flies `step_s` of simulated time in fixed
 //! sub-steps against the true world, and closes the tick with a telemetry message.
 
 use crate::agent::{
@@ -144,7 +144,7 @@ struct Inbox {
     reports: BTreeMap<UavId, BTreeMap<u64, Envelope>>,
     /// Per reporter: the highest sequence number received.
     report_seen: BTreeMap<UavId, u64>,
-    clocks: BTreeMap<u64, (f64, f64, Step)>,
+    clocks: BTreeMap<u64, (f64, Step)>,
     phase: Option<MissionPhase>,
 }
 
@@ -203,9 +203,7 @@ fn accept(me: UavId, inbox: &mut Inbox, payload: &[u8]) {
         }
         Body::Clock(c) => {
             if let Some(step) = &c.step {
-                inbox
-                    .clocks
-                    .insert(step.tick, (c.sim_time_s, c.time_factor, step.clone()));
+                inbox.clocks.insert(step.tick, (c.sim_time_s, step.clone()));
             }
         }
         Body::MissionStatus(s) => inbox.phase = Some(s.phase.clone()),
@@ -342,7 +340,6 @@ pub fn run(
     let mut early = EarlyReports::new(names.clone(), (gw, gh));
     let mut next_tick = 1u64;
     let mut sim_s = 0.0f64;
-    let mut pace: Option<(Instant, f64)> = None;
     let mut last_hello: Option<Instant> = None;
     let mut ticks = 0u64;
 
@@ -423,7 +420,7 @@ pub fn run(
             });
         }
 
-        let Some((t0, factor, step)) = inbox.clocks.get(&next_tick).cloned() else {
+        let Some((t0, step)) = inbox.clocks.get(&next_tick).cloned() else {
             // Reports that came in while the tick was flown are applied before the
             // wait, not when the next message happens to wake the agent.
             inputs.pump(me, &mut inbox, Duration::ZERO)?;
@@ -514,16 +511,10 @@ pub fn run(
             handle(&mut out, &mut agent, AgentInput::Peers(peers), t0, &names)?;
         }
 
-        // Pace to the time factor: simulated time does not run ahead of wall time x
-        // factor. The outcome does not depend on it; only the wall duration does.
-        let (anchor, anchor_sim) = *pace.get_or_insert((Instant::now(), t0));
-        if factor.is_finite() && factor > 0.0 {
-            let due = anchor + Duration::from_secs_f64(((t0 + step.step_s) - anchor_sim) / factor);
-            let now = Instant::now();
-            if due > now {
-                std::thread::sleep(due - now);
-            }
-        }
+        // No pacing here: the coordinator releases ticks at the time factor, so the
+        // agent flies a tick as soon as it may and waits for the next one where it
+        // applies peers' reports as they arrive. (Sleeping before the flight held
+        // back every report that came in meanwhile by up to a tick of wall time.)
 
         // Fly the tick in fixed sub-steps.
         let n = ((step.step_s / cfg.sub_step_s).round() as u64).max(1);
