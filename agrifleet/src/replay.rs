@@ -129,6 +129,18 @@ impl Transport for Remap {
         self.inner.subscribe_many(patterns)
     }
 
+    fn subscribe_polled(&self, pattern: &Pattern) -> protocol::Result<Subscription> {
+        self.inner.subscribe_polled(pattern)
+    }
+
+    fn subscribe_batched(
+        &self,
+        pattern: &Pattern,
+        latency: std::time::Duration,
+    ) -> protocol::Result<Subscription> {
+        self.inner.subscribe_batched(pattern, latency)
+    }
+
     fn declare_token(&self, key: &Topic) -> protocol::Result<LivelinessToken> {
         self.inner.declare_token(key)
     }

@@ -145,12 +145,17 @@ struct Inbox {
     /// Per reporter: the highest sequence number received.
     report_seen: BTreeMap<UavId, u64>,
     clocks: BTreeMap<u64, (f64, Step)>,
+    /// Per peer: the last tick it finished and the last report it said it sent.
+    ends: BTreeMap<UavId, (u64, Option<u64>)>,
     phase: Option<MissionPhase>,
 }
 
-/// Everything an agent listens to, through one queue so any message wakes it.
+/// Everything an agent listens to, through one queue so any message wakes it, and
+/// peers' telemetry, which wakes nobody: it is read only to learn which peers have
+/// finished a tick (their positions come with the clock).
 struct Inputs {
     all: Subscription,
+    peers: Subscription,
 }
 
 impl Inputs {
@@ -165,6 +170,29 @@ impl Inputs {
             accept(me, inbox, &d.payload);
         }
         Ok(got)
+    }
+
+    /// Reads peers' telemetry that came in (decoding it only now: it is needed only
+    /// to decide how to apply a report early, and to keep its queues drained).
+    fn read_peers(&self, me: UavId, inbox: &mut Inbox) -> Result<(), RunError> {
+        while let Some(d) = self.peers.try_recv()? {
+            accept(me, inbox, &d.payload);
+        }
+        Ok(())
+    }
+
+    /// [`EarlyReports::apply`], with peers' tick ends read first when a report waits.
+    fn apply_early(
+        &self,
+        early: &mut EarlyReports,
+        agent: &mut Agent,
+        inbox: &mut Inbox,
+        out: &mut Outbox,
+    ) -> Result<(), RunError> {
+        if inbox.reports.values().any(|m| !m.is_empty()) {
+            self.read_peers(agent.config().uav, inbox)?;
+        }
+        early.apply(agent, inbox, out)
     }
 }
 
@@ -200,6 +228,17 @@ fn accept(me: UavId, inbox: &mut Inbox, payload: &[u8]) {
                 .entry(r.reporter)
                 .or_default()
                 .insert(seq, env.clone());
+        }
+        Body::Telemetry(t) if t.uav != me => {
+            if let Some(s) = &t.step {
+                let end = inbox
+                    .ends
+                    .entry(t.uav)
+                    .or_insert((s.tick, s.last_report_seq));
+                if s.tick >= end.0 {
+                    *end = (s.tick, s.last_report_seq);
+                }
+            }
         }
         Body::Clock(c) => {
             if let Some(step) = &c.step {
@@ -270,6 +309,7 @@ pub fn run(
                 topic::status(fleet).as_pattern(),
             ],
         )?,
+        peers: transport.subscribe_polled(&topic::all_telemetry(fleet))?,
     };
     // Advertise what this agent will publish mid-flight, so peers are connected to
     // its first obstacle report before it is sent.
@@ -424,10 +464,10 @@ pub fn run(
             // Reports that came in while the tick was flown are applied before the
             // wait, not when the next message happens to wake the agent.
             inputs.pump(me, &mut inbox, Duration::ZERO)?;
-            early.apply(&mut agent, &mut inbox, &mut out)?;
+            inputs.apply_early(&mut early, &mut agent, &mut inbox, &mut out)?;
             if !inbox.clocks.contains_key(&next_tick) {
                 inputs.pump(me, &mut inbox, Duration::from_millis(50))?;
-                early.apply(&mut agent, &mut inbox, &mut out)?;
+                inputs.apply_early(&mut early, &mut agent, &mut inbox, &mut out)?;
             }
             continue;
         };
@@ -447,7 +487,7 @@ pub fn run(
                 return Err(RunError::Stopped);
             }
             inputs.pump(me, &mut inbox, Duration::from_millis(20))?;
-            early.apply(&mut agent, &mut inbox, &mut out)?;
+            inputs.apply_early(&mut early, &mut agent, &mut inbox, &mut out)?;
         }
         let waited_s = since.elapsed().as_secs_f64();
         if waited_s > 0.01 {
@@ -576,6 +616,7 @@ pub fn run(
         };
         let t = telemetry(&agent, &metrics, covered, altitude_m, done);
         out.send(sim_s, t)?;
+        inputs.read_peers(me, &mut inbox)?;
         ticks += 1;
         next_tick += 1;
     }
@@ -701,10 +742,21 @@ impl EarlyReports {
     }
 
     /// Whether a report of `reporter` could still be preceded in barrier order by one
-    /// this agent has not received: some lower-id peer flies the tick too (until the
-    /// next clock names its last report, it may still send one).
-    fn may_be_preceded(&self, me: UavId, reporter: UavId) -> bool {
-        self.agents.iter().any(|&u| u < reporter && u != me)
+    /// this agent has not received: some lower-id peer has not finished the tick, or
+    /// not every report its telemetry names has arrived. Without this a report is
+    /// applied on a snapshot whenever a lower-id peer flies, and on a 1000 x 1000
+    /// field the snapshot and the planner copy it forces cost up to hundreds of ms.
+    fn may_be_preceded(&self, me: UavId, reporter: UavId, inbox: &Inbox) -> bool {
+        self.agents.iter().any(|&u| {
+            if u >= reporter || u == me {
+                return false;
+            }
+            let Some(&(tick, named)) = inbox.ends.get(&u) else {
+                return true;
+            };
+            tick < self.tick
+                || named.is_some_and(|n| inbox.report_seen.get(&u).is_none_or(|s| *s < n))
+        })
     }
 
     /// Applies, in barrier order, every report received from the tick just flown.
@@ -750,7 +802,7 @@ impl EarlyReports {
                     );
                 }
             }
-            if self.snapshot.is_none() && !self.out_of_order && self.may_be_preceded(me, r) {
+            if self.snapshot.is_none() && !self.out_of_order && self.may_be_preceded(me, r, inbox) {
                 let began = Instant::now();
                 self.snapshot = Some((Box::new(agent.clone()), self.applied.clone()));
                 tracing::debug!(

@@ -266,6 +266,46 @@ fn batched_subscription(backend: &str) {
     assert_eq!(on(&b), (0..N).step_by(5).map(|i| N + i).collect::<Vec<_>>());
 }
 
+/// A polled subscription (read only on request, no thread, no notifications on
+/// iceoryx2) receives every message, in order per publisher, on topics made after it.
+fn polled_subscription(backend: &str) {
+    let fx = Fixture::new(backend, "polled");
+    let fl = fleet(backend, "polled");
+    let sub_side = fx.hub_or_endpoint();
+    let pub_side = fx.endpoint();
+    let sub = sub_side
+        .subscribe_polled(&topic::all_telemetry(&fl))
+        .expect("subscribes");
+    let (a, b) = (topic::telemetry(&fl, 1), topic::telemetry(&fl, 2));
+    sync(pub_side.as_ref(), &sub, &a);
+    sync(pub_side.as_ref(), &sub, &b);
+    const N: u32 = 200;
+    let mut got = Vec::new();
+    // In rounds shorter than a subscriber queue: a polled queue is read on request.
+    for round in 0..N / 10 {
+        for i in round * 10..(round + 1) * 10 {
+            pub_side.publish(&a, &numbered(i, 16)).expect("publishes");
+            pub_side
+                .publish(&b, &numbered(N + i, 16))
+                .expect("publishes");
+        }
+        got.extend(receive(&sub, 20));
+    }
+    let on = |t: &Topic| -> Vec<u32> {
+        got.iter()
+            .filter(|(topic, _)| topic == t.as_str())
+            .map(|(_, p)| index_of(p))
+            .collect()
+    };
+    assert_eq!(on(&a), (0..N).collect::<Vec<_>>());
+    assert_eq!(on(&b), (N..2 * N).collect::<Vec<_>>());
+    assert!(
+        sub.try_recv()
+            .expect("open")
+            .is_none_or(|d| is_probe(&d.payload))
+    );
+}
+
 fn pattern_subscription(backend: &str) {
     let fx = Fixture::new(backend, "pattern");
     let fl = fleet(backend, "pattern");
@@ -672,6 +712,10 @@ macro_rules! suite {
             #[test]
             fn per_publisher_order() {
                 super::per_publisher_order(stringify!($backend));
+            }
+            #[test]
+            fn polled_subscription() {
+                super::polled_subscription(stringify!($backend));
             }
             #[test]
             fn batched_subscription() {

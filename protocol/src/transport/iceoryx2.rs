@@ -883,6 +883,75 @@ impl SubscriptionThread {
     }
 }
 
+/// A subscription read only on request ([`Transport::subscribe_polled`]).
+struct Polled {
+    /// Its topics, connected without listeners; never run as a thread.
+    sub: SubscriptionThread,
+    discovery: Option<Discovery>,
+    /// What the last reads drained and the reader has not taken yet.
+    rx: std::sync::mpsc::Receiver<Delivery>,
+    /// When the control events were last looked at.
+    last_control: Instant,
+}
+
+impl Polled {
+    /// Connects the topics discovery found and drains every queue. Every
+    /// [`TICK`] it also looks at the control events, so a new matching topic is
+    /// listed at once rather than at the directory's next periodic scan.
+    fn poll(&mut self) {
+        if self.last_control.elapsed() >= TICK {
+            self.last_control = Instant::now();
+            let mut rescan = false;
+            take_notifications(&self.sub.control_listener, |id| {
+                rescan |= id == SERVICE_CREATED;
+            });
+            if rescan && let Some(d) = &self.discovery {
+                d.rescan_now();
+            }
+        }
+        if let Some(d) = &self.discovery {
+            for name in d.take_found() {
+                if self.sub.known.contains(&name) {
+                    continue;
+                }
+                if let Err(e) = self.sub.connect(&name) {
+                    tracing::warn!(topic = %name, error = %e, "iceoryx2: cannot connect to a matching topic");
+                    d.forget(&name);
+                }
+            }
+        }
+        self.sub.drain();
+    }
+}
+
+/// How long a wait on a polled subscription sleeps between reads.
+const POLL_SLEEP: Duration = Duration::from_millis(1);
+
+impl super::Pull for Mutex<Polled> {
+    fn recv_timeout(&self, timeout: Duration) -> Result<Option<Delivery>> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            if let Some(d) = self.try_recv()? {
+                return Ok(Some(d));
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Ok(None);
+            }
+            std::thread::sleep((deadline - now).min(POLL_SLEEP));
+        }
+    }
+
+    fn try_recv(&self) -> Result<Option<Delivery>> {
+        let mut p = lock(self);
+        if let Ok(d) = p.rx.try_recv() {
+            return Ok(Some(d));
+        }
+        p.poll();
+        Ok(p.rx.try_recv().ok())
+    }
+}
+
 /// Longest a subscription goes between sweeps of all its listeners while woken up
 /// (see `SubscriptionThread::wait_for_new_services`): how late a sample may be
 /// seen when iceoryx2 leaves its listener marked.
@@ -1232,6 +1301,30 @@ impl Transport for IceoryxTransport {
     /// receivers need the cores most.
     fn subscribe_batched(&self, pattern: &Pattern, latency: Duration) -> Result<Subscription> {
         self.subscribe_with(std::slice::from_ref(pattern), Some(latency))
+    }
+
+    /// No thread and no listeners: publishing never notifies it, and each read
+    /// drains its queues (shared memory) on the reader's thread.
+    fn subscribe_polled(&self, pattern: &Pattern) -> Result<Subscription> {
+        let first = super::first_pattern(std::slice::from_ref(pattern))?;
+        let patterns = Patterns(vec![pattern.clone()]);
+        let (tx, rx) = channel();
+        let sub = SubscriptionThread::start(
+            self.inner.clone(),
+            patterns.clone(),
+            tx,
+            Arc::new(AtomicBool::new(false)),
+            Some(Duration::ZERO),
+        )?;
+        let discovery =
+            (!patterns.all_exact()).then(|| self.inner.directory.watch(&patterns, &sub.known));
+        let polled = Polled {
+            sub,
+            discovery,
+            rx,
+            last_control: Instant::now(),
+        };
+        Ok(Subscription::pulled(first, Box::new(Mutex::new(polled))))
     }
 
     fn declare_token(&self, key: &Topic) -> Result<LivelinessToken> {

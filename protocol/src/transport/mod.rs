@@ -99,10 +99,27 @@ impl fmt::Display for Backend {
 /// subscriber, an iceoryx2 receiving thread, ...). Dropping it undeclares.
 pub(crate) type Keepalive = Box<dyn Any + Send>;
 
+/// A backend's receiving end that the reader's own thread drives (no thread in
+/// between): [`Transport::subscribe_polled`].
+pub(crate) trait Pull: Send {
+    /// Waits up to `timeout` for the next message; `Ok(None)` on timeout.
+    fn recv_timeout(&self, timeout: Duration) -> Result<Option<Delivery>>;
+    /// The next message if one is queued, without waiting.
+    fn try_recv(&self) -> Result<Option<Delivery>>;
+}
+
+/// Where a subscription's messages come from.
+enum Source {
+    /// A queue a backend's thread or callback fills.
+    Queue(Receiver<Delivery>),
+    /// Read on the reader's thread.
+    Pull(Box<dyn Pull>),
+}
+
 /// The receiving end of a subscription. Dropping it unsubscribes.
 pub struct Subscription {
     pattern: Pattern,
-    rx: Receiver<Delivery>,
+    source: Source,
     _keep: Keepalive,
 }
 
@@ -111,8 +128,17 @@ impl Subscription {
     pub(crate) fn new(pattern: Pattern, rx: Receiver<Delivery>, keep: Keepalive) -> Self {
         Subscription {
             pattern,
-            rx,
+            source: Source::Queue(rx),
             _keep: keep,
+        }
+    }
+
+    /// Wraps a source the reader's thread drives.
+    pub(crate) fn pulled(pattern: Pattern, pull: Box<dyn Pull>) -> Self {
+        Subscription {
+            pattern,
+            source: Source::Pull(pull),
+            _keep: Box::new(()),
         }
     }
 
@@ -124,7 +150,11 @@ impl Subscription {
     /// Waits up to `timeout` for the next message; `Ok(None)` on timeout.
     /// [`Error::Closed`] when the backend side is gone.
     pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<Delivery>> {
-        match self.rx.recv_timeout(timeout) {
+        let rx = match &self.source {
+            Source::Queue(rx) => rx,
+            Source::Pull(p) => return p.recv_timeout(timeout),
+        };
+        match rx.recv_timeout(timeout) {
             Ok(d) => Ok(Some(d)),
             Err(RecvTimeoutError::Timeout) => Ok(None),
             Err(RecvTimeoutError::Disconnected) => Err(Error::Closed),
@@ -133,7 +163,11 @@ impl Subscription {
 
     /// The next message if one is queued, without waiting.
     pub fn try_recv(&self) -> Result<Option<Delivery>> {
-        match self.rx.try_recv() {
+        let rx = match &self.source {
+            Source::Queue(rx) => rx,
+            Source::Pull(p) => return p.try_recv(),
+        };
+        match rx.try_recv() {
             Ok(d) => Ok(Some(d)),
             Err(TryRecvError::Empty) => Ok(None),
             Err(TryRecvError::Disconnected) => Err(Error::Closed),
@@ -315,6 +349,15 @@ pub trait Transport: Send + Sync {
         fan_in(self, patterns)
     }
 
+    /// [`Transport::subscribe`] for a reader that only ever asks what has arrived
+    /// (`try_recv`) and never waits on it: a backend whose every delivery wakes a
+    /// thread (iceoryx2) may then skip the thread and the notifications, and read the
+    /// queues when asked. Read it often: where the queues are the backend's own,
+    /// publishers wait while one is full. Nothing is dropped either way.
+    fn subscribe_polled(&self, pattern: &Pattern) -> Result<Subscription> {
+        self.subscribe(pattern)
+    }
+
     /// [`Transport::subscribe`] for a reader that can take its messages up to
     /// `latency` late (a log recorder): a backend whose every delivery wakes a
     /// thread may collect them on that period instead. Nothing is dropped either way.
@@ -383,6 +426,9 @@ impl<T: Transport + ?Sized> Transport for Arc<T> {
     fn subscribe_batched(&self, pattern: &Pattern, latency: Duration) -> Result<Subscription> {
         (**self).subscribe_batched(pattern, latency)
     }
+    fn subscribe_polled(&self, pattern: &Pattern) -> Result<Subscription> {
+        (**self).subscribe_polled(pattern)
+    }
     fn advertise(&self, topic: &Topic) -> Result<()> {
         (**self).advertise(topic)
     }
@@ -409,6 +455,9 @@ impl<T: Transport + ?Sized> Transport for Box<T> {
     }
     fn subscribe_batched(&self, pattern: &Pattern, latency: Duration) -> Result<Subscription> {
         (**self).subscribe_batched(pattern, latency)
+    }
+    fn subscribe_polled(&self, pattern: &Pattern) -> Result<Subscription> {
+        (**self).subscribe_polled(pattern)
     }
     fn advertise(&self, topic: &Topic) -> Result<()> {
         (**self).advertise(topic)
