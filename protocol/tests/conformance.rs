@@ -210,6 +210,14 @@ fn index_of(payload: &[u8]) -> u32 {
     u32::from_le_bytes([payload[0], payload[1], payload[2], payload[3]])
 }
 
+/// The indices of the payloads received on `t`, in arrival order.
+fn indices_on(got: &[(String, Vec<u8>)], t: &Topic) -> Vec<u32> {
+    got.iter()
+        .filter(|(topic, _)| topic == t.as_str())
+        .map(|(_, p)| index_of(p))
+        .collect()
+}
+
 // ---------------------------------------------------------------------------
 // The suite.
 
@@ -256,12 +264,7 @@ fn batched_subscription(backend: &str) {
         }
     }
     let got = receive(&sub, (N + N / 5) as usize);
-    let on = |t: &Topic| -> Vec<u32> {
-        got.iter()
-            .filter(|(topic, _)| topic == t.as_str())
-            .map(|(_, p)| index_of(p))
-            .collect()
-    };
+    let on = |t: &Topic| indices_on(&got, t);
     assert_eq!(on(&a), (0..N).collect::<Vec<_>>());
     assert_eq!(on(&b), (0..N).step_by(5).map(|i| N + i).collect::<Vec<_>>());
 }
@@ -291,12 +294,7 @@ fn polled_subscription(backend: &str) {
         }
         got.extend(receive(&sub, 20));
     }
-    let on = |t: &Topic| -> Vec<u32> {
-        got.iter()
-            .filter(|(topic, _)| topic == t.as_str())
-            .map(|(_, p)| index_of(p))
-            .collect()
-    };
+    let on = |t: &Topic| indices_on(&got, t);
     assert_eq!(on(&a), (0..N).collect::<Vec<_>>());
     assert_eq!(on(&b), (N..2 * N).collect::<Vec<_>>());
     assert!(
