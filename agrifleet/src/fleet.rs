@@ -142,6 +142,9 @@ fn limit_fleet(scenario: Scenario, n: Option<usize>) -> Result<Scenario> {
 
 /// `agrifleet coordinator`.
 pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
+    // Before the bus starts its threads, so they inherit it.
+    let short = protocol::sched::prefer_short_slices();
+    tracing::debug!(short, "short time slices");
     let scenario = limit_fleet(load_scenario(&args.scenario)?, args.agents)?;
     let fleet = fleet_id(&args.bus, Some(&scenario))?;
     let kind = transport_kind(&args.bus, Some(&scenario));
@@ -185,6 +188,8 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
 
 /// `agrifleet agent`.
 pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
+    let short = protocol::sched::prefer_short_slices();
+    tracing::debug!(short, "short time slices");
     let local = args.scenario.as_deref().map(load_scenario).transpose()?;
     let fleet = fleet_id(&args.bus, local.as_ref())?;
     let kind = transport_kind(&args.bus, local.as_ref());
