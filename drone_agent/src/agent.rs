@@ -1806,23 +1806,20 @@ impl Agent {
 
     fn fly(&mut self, dt: f64, out: &mut Vec<AgentOutput>) {
         let flying = matches!(self.state, AgentState::Flying | AgentState::Replanning);
-        let reference = if flying {
-            self.plan.as_ref().map(|p| p.trajectory.clone())
-        } else {
-            None
-        };
         let max_step = self.config.flight.max_step_s;
         let n = (dt / max_step).ceil().max(1.0) as usize;
         let h = dt / n as f64;
         let mut arrived = false;
         for _ in 0..n {
             let from = self.uav.position;
-            let outcome = flight::step(
-                &self.config.flight,
-                reference.as_ref().filter(|_| !arrived),
-                &mut self.uav,
-                h,
-            );
+            // Borrowed, not cloned: a route's trajectory holds a table per piece, and
+            // copying it every step was a tenth of an agent's CPU.
+            let reference = self
+                .plan
+                .as_ref()
+                .map(|p| &p.trajectory)
+                .filter(|_| flying && !arrived);
+            let outcome = flight::step(&self.config.flight, reference, &mut self.uav, h);
             self.cover(from, self.uav.position);
             if outcome == StepOutcome::Arrived {
                 arrived = true;

@@ -450,6 +450,19 @@ impl Trajectory {
             .map_or(Point::origin(), |p| p.piece.end())
     }
 
+    /// Position at arc length `s` (clamped): [`Self::sample`]'s point, without the
+    /// heading and curvature. The flight model projects onto the reference dozens of
+    /// times per step and needs only points.
+    pub fn point_at(&self, s: f64) -> Point {
+        if self.placed.is_empty() {
+            return Point::origin();
+        }
+        let s = s.clamp(0.0, self.length());
+        let k = self.piece_index_at(s);
+        let p = &self.placed[k];
+        p.piece.point(p.t_at(s - self.cum[k]))
+    }
+
     /// Position, heading and curvature at arc length `s` (clamped).
     pub fn sample(&self, s: f64) -> TrajectorySample {
         if self.placed.is_empty() {
@@ -499,15 +512,7 @@ impl Trajectory {
         }
         let n = ((s1 - s0) / step).ceil().max(1.0) as usize;
         (0..=n)
-            .map(|i| {
-                if self.placed.is_empty() {
-                    return Point::origin();
-                }
-                let s = (s0 + (s1 - s0) * i as f64 / n as f64).clamp(0.0, self.length());
-                let k = self.piece_index_at(s);
-                let p = &self.placed[k];
-                p.piece.point(p.t_at(s - self.cum[k]))
-            })
+            .map(|i| self.point_at(s0 + (s1 - s0) * i as f64 / n as f64))
             .collect()
     }
 

@@ -227,7 +227,7 @@ fn project(reference: &Trajectory, p: Point, guess: f64, span: f64) -> f64 {
     let mut best = (f64::INFINITY, guess.clamp(0.0, len));
     for i in 0..=n {
         let s = lo + (hi - lo) * i as f64 / n as f64;
-        let d = (reference.sample(s).point - p).norm_squared();
+        let d = (reference.point_at(s) - p).norm_squared();
         if d < best.0 {
             best = (d, s);
         }
@@ -237,8 +237,8 @@ fn project(reference: &Trajectory, p: Point, guess: f64, span: f64) -> f64 {
     for _ in 0..24 {
         let m1 = a + (b - a) / 3.0;
         let m2 = b - (b - a) / 3.0;
-        if (reference.sample(m1).point - p).norm_squared()
-            <= (reference.sample(m2).point - p).norm_squared()
+        if (reference.point_at(m1) - p).norm_squared()
+            <= (reference.point_at(m2) - p).norm_squared()
         {
             b = m2;
         } else {
@@ -293,7 +293,7 @@ fn substep(
     let v = cruise.min(brake).min(state.speed_mps + accel * h).max(0.0);
     if to_stop <= v * h + 1e-9 {
         // Reach the stop point this step and stop there.
-        let target = reference.sample(stop_s).point;
+        let target = reference.point_at(stop_s);
         let d = (target - state.position).norm();
         let e = params.energy.segment_j(state.position, target, 0.0);
         draw(state, e);
