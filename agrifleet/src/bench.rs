@@ -139,8 +139,10 @@ pub struct Table51Args {
 /// `agrifleet bench latency`.
 #[derive(Debug, Args)]
 pub struct LatencyArgs {
-    /// The flight log (MCAP).
-    pub log: PathBuf,
+    /// The flight logs (MCAP). Several are also pooled into one sample: a flight's own
+    /// p99 rests on its one or two slowest applications.
+    #[arg(required = true, num_args = 1..)]
+    pub logs: Vec<PathBuf>,
     /// Output.
     #[command(flatten)]
     pub output: OutputArgs,
@@ -449,18 +451,38 @@ fn plan(args: &PlanBenchArgs) -> Result<ExitCode> {
 // ---------------------------------------------------------------------------------
 
 fn latency(args: &LatencyArgs) -> Result<ExitCode> {
-    let log = crate::inspect::load(&args.log)?;
-    let l = crate::inspect::latency(&log.messages);
-    let mut t = format!("{}\n", args.log.display());
-    if !log.complete {
-        t.push_str("(incomplete file: read up to its last complete chunk)\n");
+    let mut t = String::new();
+    let mut flights: Vec<(String, crate::inspect::Latency)> = Vec::new();
+    let mut jsons = Vec::new();
+    for path in &args.logs {
+        let log = crate::inspect::load(path)?;
+        let l = crate::inspect::latency(&log.messages);
+        let name = path.display().to_string();
+        let _ = writeln!(t, "{name}");
+        if !log.complete {
+            t.push_str("(incomplete file: read up to its last complete chunk)\n");
+        }
+        t.push_str(&crate::inspect::latency_text(&l));
+        let mut json = serde_json::to_value(&l)?;
+        if let Value::Object(m) = &mut json {
+            m.insert("log".into(), Value::String(name.clone()));
+            m.insert("log_complete".into(), Value::Bool(log.complete));
+        }
+        jsons.push(json);
+        flights.push((name, l));
     }
-    t.push_str(&crate::inspect::latency_text(&l));
-    let mut json = serde_json::to_value(&l)?;
-    if let Value::Object(m) = &mut json {
-        m.insert("log".into(), Value::String(args.log.display().to_string()));
-        m.insert("log_complete".into(), Value::Bool(log.complete));
-    }
+    let json = if flights.len() == 1 {
+        jsons.remove(0)
+    } else {
+        let p = crate::inspect::pooled(&flights);
+        let _ = writeln!(t, "\npooled over {} flights", flights.len());
+        t.push_str(&crate::inspect::latency_text(&p));
+        let _ = writeln!(t, "per flight (all applications):");
+        for (name, l) in &flights {
+            let _ = writeln!(t, "  {name}: {}", crate::inspect::stats_text(&l.all_ms));
+        }
+        serde_json::json!({ "flights": jsons, "pooled": serde_json::to_value(&p)? })
+    };
     emit(&args.output, &t, json)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -311,6 +311,10 @@ pub struct Latency {
     /// The slowest applications, slowest first (at most [`SLOWEST_APPLICATIONS`]):
     /// what the p99 is made of.
     pub slowest: Vec<Application>,
+    /// Every application, in log order: what the figures above summarise, kept to
+    /// pool flights ([`pooled`]); not written out.
+    #[serde(skip)]
+    pub each: Vec<Application>,
 }
 
 /// How many of the slowest applications [`Latency::slowest`] keeps.
@@ -331,6 +335,9 @@ pub struct Application {
     pub replanned: bool,
     /// Whether it came through a coordinator field update.
     pub via_field_update: bool,
+    /// The log it is from, where several are pooled.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub log: Option<String>,
 }
 
 /// Everything `agrifleet inspect` reports.
@@ -402,7 +409,6 @@ pub fn latency(messages: &[LogMessage]) -> Latency {
         reports: reports.len() as u64,
         ..Latency::default()
     };
-    let (mut all, mut direct, mut via) = (Vec::new(), Vec::new(), Vec::new());
     let mut applied: BTreeSet<&MessageRef> = BTreeSet::new();
     let mut each: Vec<Application> = Vec::new();
     for m in messages {
@@ -426,21 +432,50 @@ pub fn latency(messages: &[LogMessage]) -> Latency {
             ms,
             replanned: a.replanned,
             via_field_update: a.via_field_version.is_some(),
+            log: None,
         });
-        all.push(ms);
-        if a.via_field_version.is_some() {
-            via.push(ms);
-        } else {
-            direct.push(ms);
-        }
     }
     out.reports_applied = applied.len() as u64;
-    out.all_ms = percentile_stats(&all);
-    out.direct_ms = percentile_stats(&direct);
-    out.via_field_update_ms = percentile_stats(&via);
-    each.sort_by(|a, b| b.ms.total_cmp(&a.ms));
-    each.truncate(SLOWEST_APPLICATIONS);
-    out.slowest = each;
+    out.each = each;
+    summarise(&mut out);
+    out
+}
+
+/// Fills the statistics and the slowest applications of `l` from `l.each`.
+fn summarise(l: &mut Latency) {
+    let ms = |via: Option<bool>| -> Vec<f64> {
+        l.each
+            .iter()
+            .filter(|a| via.is_none_or(|v| a.via_field_update == v))
+            .map(|a| a.ms)
+            .collect()
+    };
+    l.all_ms = percentile_stats(&ms(None));
+    l.direct_ms = percentile_stats(&ms(Some(false)));
+    l.via_field_update_ms = percentile_stats(&ms(Some(true)));
+    let mut slowest = l.each.clone();
+    slowest.sort_by(|a, b| b.ms.total_cmp(&a.ms));
+    slowest.truncate(SLOWEST_APPLICATIONS);
+    l.slowest = slowest;
+}
+
+/// Several flights' latencies as one sample, each application naming its log. A
+/// flight of the 8-UAV orchard has about 120 applications, so its own p99 is its
+/// second slowest; pooling flights gives a p99 that one report does not decide.
+pub fn pooled(flights: &[(String, Latency)]) -> Latency {
+    let mut out = Latency::default();
+    for (log, l) in flights {
+        out.reports += l.reports;
+        out.reports_applied += l.reports_applied;
+        out.applications += l.applications;
+        out.unmatched_applications += l.unmatched_applications;
+        out.replanned += l.replanned;
+        out.each.extend(l.each.iter().map(|a| Application {
+            log: Some(log.clone()),
+            ..a.clone()
+        }));
+    }
+    summarise(&mut out);
     out
 }
 
@@ -623,7 +658,7 @@ fn kb(bytes: u64) -> String {
     }
 }
 
-fn stats_text(s: &Option<Stats>) -> String {
+pub(crate) fn stats_text(s: &Option<Stats>) -> String {
     match s {
         None => "none".into(),
         Some(s) => format!(
@@ -657,7 +692,7 @@ pub fn latency_text(l: &Latency) -> String {
         for a in &l.slowest {
             let _ = writeln!(
                 s,
-                "    {:>8.2} ms  {} (sent at t = {:.2} s) applied by {}{}{}",
+                "    {:>8.2} ms  {} (sent at t = {:.2} s) applied by {}{}{}{}",
                 a.ms,
                 a.report,
                 a.report_sim_s,
@@ -667,7 +702,10 @@ pub fn latency_text(l: &Latency) -> String {
                     ", via a field update"
                 } else {
                     ""
-                }
+                },
+                a.log
+                    .as_ref()
+                    .map_or(String::new(), |l| format!(", in {l}"))
             );
         }
     }
@@ -1234,5 +1272,14 @@ mod tests {
             latency_text(&l)
                 .contains("7.50 ms  uav-0#0 (sent at t = 12.50 s) applied by uav-2, replanned")
         );
+
+        // Two flights pooled: one sample of six, each application naming its log.
+        let p = pooled(&[("a.mcap".into(), l.clone()), ("b.mcap".into(), l)]);
+        assert_eq!((p.reports, p.applications, p.replanned), (2, 6, 2));
+        let all = p.all_ms.clone().expect("applications");
+        assert_eq!((all.count, all.median, all.max), (6, 2.0, 7.5));
+        assert_eq!(p.slowest.len(), 6);
+        assert_eq!(p.slowest[0].log.as_deref(), Some("a.mcap"));
+        assert!(latency_text(&p).contains("applied by uav-2, replanned, in a.mcap"));
     }
 }
