@@ -318,6 +318,12 @@ pub struct IdStar {
     tracked: Vec<TrackedObstacle>,
     dynamic_time_s: f64,
     pending_changes: usize,
+    /// Edge changes since the last search, not yet fed to `dstar`: a plan that reuses
+    /// the search (the same goal) feeds them first, one that starts afresh drops
+    /// them. Syncing the moving layer changes 10 000-20 000 edges on the orchard, a
+    /// third of the cost, and is wasted when the next search has another goal or
+    /// none. The path is the same either way (D* Lite's path is a fresh search's).
+    deferred: Vec<EdgeChange>,
 }
 
 impl IdStar {
@@ -334,6 +340,7 @@ impl IdStar {
             tracked: Vec::new(),
             dynamic_time_s: 0.0,
             pending_changes: 0,
+            deferred: Vec::new(),
         })
     }
 
@@ -381,8 +388,14 @@ impl IdStar {
 
     fn feed(&mut self, changes: Vec<EdgeChange>) -> usize {
         let n = changes.len();
-        if let Some(d) = self.dstar.as_mut() {
-            d.update_edges(self.map.cost(), &changes);
+        if self.dstar.is_some() {
+            self.deferred.extend(changes);
+            // Bounded by the grid: past one change per cell a fresh search costs no
+            // more than the repair, and gives the same path.
+            if self.deferred.len() > self.map.grid().len() {
+                self.dstar = None;
+                self.deferred = Vec::new();
+            }
         }
         self.pending_changes += n;
         n
@@ -501,12 +514,17 @@ impl IdStar {
             debug_assert!(goal < grid_len);
             let cost = self.map.cost();
             match self.dstar.as_mut() {
-                Some(d) if d.goal() == goal => d.move_start(cost, start),
+                Some(d) if d.goal() == goal => {
+                    d.move_start(cost, start);
+                    d.update_edges(cost, &std::mem::take(&mut self.deferred));
+                }
                 Some(d) => {
+                    self.deferred.clear();
                     d.reset(cost, start, goal);
                     stats.fresh_searches += 1;
                 }
                 None => {
+                    self.deferred.clear();
                     self.dstar = Some(DStarLite::new(cost, start, goal));
                     stats.fresh_searches += 1;
                 }
