@@ -37,6 +37,13 @@ pub struct InspectArgs {
     /// reports as SVG into this file.
     #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// Also write every UAV's track as CSV into this file: one row per tick-closing
+    /// telemetry (UAV, tick, time, position, heading, velocity, state, plan version,
+    /// distances, energy, battery, clearance, covered cells, counts), sorted by UAV and
+    /// tick. Floats are written in full, so two flights' files are equal exactly when
+    /// their tracks are.
+    #[arg(long)]
+    pub tracks: Option<PathBuf>,
 }
 
 /// A log read into memory: every readable wire message, decoded, and the counts of
@@ -899,6 +906,13 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode> {
     } else {
         print!("{}", to_text(&report));
     }
+    if let Some(path) = &args.tracks {
+        std::fs::write(path, tracks_csv(&log))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        if !args.json {
+            println!("\nwrote {}", path.display());
+        }
+    }
     if let Some(svg) = &args.svg {
         let text = render_svg(&log, 1000.0);
         std::fs::write(svg, text).with_context(|| format!("cannot write {}", svg.display()))?;
@@ -913,6 +927,57 @@ pub fn run(args: &InspectArgs) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The tracks `inspect --tracks` writes: a CSV header, then one row per telemetry
+/// message that closes a tick, sorted by UAV and tick. Floats use Rust's shortest
+/// round-trip form, so equal text means equal bits.
+pub fn tracks_csv(log: &LoadedLog) -> String {
+    let mut rows: BTreeMap<(UavId, u64), String> = BTreeMap::new();
+    for m in &log.messages {
+        let Body::Telemetry(t) = &m.envelope.body else {
+            continue;
+        };
+        let Some(s) = &t.step else { continue };
+        if s.last {
+            continue;
+        }
+        let row = format!(
+            "{},{},{},{},{},{},{},{},{:?},{},{},{},{},{},{},{},{},{},{},{},{}",
+            t.uav,
+            s.tick,
+            m.envelope.header.sim_time_s,
+            t.position[0],
+            t.position[1],
+            t.heading_rad,
+            t.velocity[0],
+            t.velocity[1],
+            t.state,
+            t.plan_version,
+            t.progress_m,
+            t.distance_m,
+            t.energy_j,
+            t.battery,
+            t.min_clearance_m,
+            t.covered.cell_count(),
+            s.collisions,
+            s.replans,
+            s.obstacle_reports,
+            s.stop_turns,
+            s.max_turn_rad,
+        );
+        rows.insert((t.uav, s.tick), row);
+    }
+    let mut out = String::from(
+        "uav,tick,sim_s,x_m,y_m,heading_rad,vx_mps,vy_mps,state,plan_version,progress_m,\
+         distance_m,energy_j,battery,min_clearance_m,covered_cells,collisions,replans,\
+         obstacle_reports,stop_turns,max_turn_rad\n",
+    );
+    for row in rows.values() {
+        out.push_str(row);
+        out.push('\n');
+    }
+    out
 }
 
 // ---------------------------------------------------------------------------------

@@ -141,7 +141,14 @@ fn inspect_prints_topics_outcome_and_draws_the_flight() {
     let log = fly(dir.path());
     let out = run(
         dir.path(),
-        &["inspect", s(&log), "--svg", "flight.svg"],
+        &[
+            "inspect",
+            s(&log),
+            "--svg",
+            "flight.svg",
+            "--tracks",
+            "tracks.csv",
+        ],
         Duration::from_secs(60),
     );
     assert!(out.success(), "{}\n{}", out.stdout, out.stderr);
@@ -166,6 +173,25 @@ fn inspect_prints_topics_outcome_and_draws_the_flight() {
     let svg = std::fs::read_to_string(dir.path().join("flight.svg")).expect("the SVG is written");
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     assert!(svg.contains("uav-0 flown track") && svg.contains("uav-0 plan v1"));
+    // One row per tick-closing telemetry, every UAV's ticks in order, the last one at
+    // the mission's end.
+    let csv = std::fs::read_to_string(dir.path().join("tracks.csv")).expect("tracks written");
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
+    assert_eq!(header[..4], ["uav", "tick", "sim_s", "x_m"]);
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == header.len()));
+    let ticks: Vec<u64> = rows
+        .iter()
+        .filter(|r| r[0] == "0")
+        .map(|r| r[1].parse().expect("a tick number"))
+        .collect();
+    assert!(ticks.len() > 10 && ticks.windows(2).all(|w| w[1] == w[0] + 1));
+    assert_eq!(ticks[0], 1);
+    let last = rows.iter().rfind(|r| r[0] == "0").expect("uav-0 rows");
+    assert_eq!(last[8], "Done");
+    let distance: f64 = last[11].parse().expect("a distance");
+    assert!((distance - v_distance(&dir)).abs() < 1e-9);
 
     let out = run(
         dir.path(),
@@ -188,6 +214,17 @@ fn inspect_prints_topics_outcome_and_draws_the_flight() {
     )
     .expect("report JSON");
     assert_eq!(v["wire_messages"], report["messages_logged"]);
+}
+
+/// uav-0's distance flown, as the report says.
+fn v_distance(dir: &tempfile::TempDir) -> f64 {
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("report.json")).expect("report"),
+    )
+    .expect("report JSON");
+    report["per_uav"][0]["distance_m"]
+        .as_f64()
+        .expect("a distance")
 }
 
 #[test]
