@@ -20,7 +20,7 @@ use baselines::{
     Problem, TableMap, paper_lineup, paper_problem, random_problem,
 };
 use clap::{Args, Subcommand};
-use coordinator::fleet::{FleetPlanInput, Mission, UavPlan, plan_fleet};
+use coordinator::fleet::{FleetPlanInput, MissionKind, UavPlan, plan_fleet};
 use drone_agent::agent::RoutePlan;
 use drone_agent::idstar::smoothing::Trajectory;
 use drone_agent::idstar::{DetourQuery, IdStar, IdStarParams, Rejoin, ReplanOutcome, UnsafeReason};
@@ -539,13 +539,13 @@ impl PaperPlanners {
         p
     }
 
-    /// The EGA's route for `problem`: `plan_fleet` with `Mission::PointToPoint` on the
+    /// The EGA's route for `problem`: `plan_fleet` with `MissionKind::PointToPoint` on the
     /// problem's G, start and goal, the paper scenario's other settings, `seed`.
     pub fn ega(&self, problem: &Problem, seed: u64) -> Result<UavPlan, Failure> {
         let mut input = self.template.clone();
         input.grid = problem.grid().clone();
         input.starts = vec![problem.start()];
-        input.mission = Mission::PointToPoint {
+        input.mission = MissionKind::PointToPoint {
             goal: problem.goal(),
         };
         input.point_to_point.safety_margin_m = problem.safety_margin_m();

@@ -111,8 +111,8 @@ pub fn plan_file(
         seed: input.seed,
         planning_time_s,
         mission: match input.mission {
-            coordinator::fleet::Mission::Coverage => "coverage".into(),
-            coordinator::fleet::Mission::PointToPoint { .. } => "point_to_point".into(),
+            coordinator::fleet::MissionKind::Coverage => "coverage".into(),
+            coordinator::fleet::MissionKind::PointToPoint { .. } => "point_to_point".into(),
         },
         grid: GridInfo {
             width: input.grid.width(),

@@ -340,8 +340,8 @@ fn bench_row(
         }
     };
     row.mission = match input.mission {
-        crate::fleet::Mission::Coverage => "coverage".into(),
-        crate::fleet::Mission::PointToPoint { .. } => "point_to_point".into(),
+        crate::fleet::MissionKind::Coverage => "coverage".into(),
+        crate::fleet::MissionKind::PointToPoint { .. } => "point_to_point".into(),
     };
     row.width = input.grid.width();
     row.height = input.grid.height();
@@ -363,7 +363,7 @@ fn bench_row(
         }
         Err(e) => row.error = Some(e.to_string()),
     }
-    if row.error.is_none() && input.mission == crate::fleet::Mission::Coverage {
+    if row.error.is_none() && input.mission == crate::fleet::MissionKind::Coverage {
         let t0 = now();
         let part = input.refined().and_then(|gp| {
             let starts = input.start_cells(&gp)?;

@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 /// What the fleet is asked to do.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum Mission {
+pub enum MissionKind {
     /// Cover every reachable free cell of G'.
     Coverage,
     /// Every UAV flies from its start to `goal` (the paper's experiment with one UAV).
@@ -58,7 +58,7 @@ pub struct FleetPlanInput {
     /// Fitness weights.
     pub fitness: FuzzyFitness,
     /// The mission.
-    pub mission: Mission,
+    pub mission: MissionKind,
     /// Seed of every random draw.
     pub seed: u64,
     /// Per-cell uncertainty in `[0, 1]` (e.g. near reported moving equipment), for
@@ -85,7 +85,7 @@ impl FleetPlanInput {
             ega: EgaParams::default(),
             partition: PartitionParams::default(),
             fitness: FuzzyFitness::default(),
-            mission: Mission::Coverage,
+            mission: MissionKind::Coverage,
             seed,
             uncertainty: None,
             threads: 2,
@@ -262,8 +262,8 @@ pub fn plan_fleet(
     let gp = input.refined()?;
     let starts = input.start_cells(&gp)?;
     match &input.mission {
-        Mission::Coverage => plan_coverage_fleet(input, &gp, &starts, progress),
-        Mission::PointToPoint { goal } => plan_p2p_fleet(input, &gp, &starts, *goal, progress),
+        MissionKind::Coverage => plan_coverage_fleet(input, &gp, &starts, progress),
+        MissionKind::PointToPoint { goal } => plan_p2p_fleet(input, &gp, &starts, *goal, progress),
     }
 }
 
@@ -338,8 +338,8 @@ fn assemble(input: &FleetPlanInput, gp: &Grid, part: Partition, uavs: Vec<UavPla
     let s2 = gp.cell_size() * gp.cell_size();
     let cells_to_cover = part.total_cells();
     let lb = match input.mission {
-        Mission::Coverage => cells_to_cover as f64 * s2 / input.coverage.swath_width_m,
-        Mission::PointToPoint { .. } => uavs.iter().map(|u| u.lower_bound_m).sum(),
+        MissionKind::Coverage => cells_to_cover as f64 * s2 / input.coverage.swath_width_m,
+        MissionKind::PointToPoint { .. } => uavs.iter().map(|u| u.lower_bound_m).sum(),
     };
     let total: f64 = uavs.iter().map(|u| u.length_m).sum();
     let cells_covered = uavs.iter().map(|u| u.covered_cell_count).sum();
@@ -351,7 +351,7 @@ fn assemble(input: &FleetPlanInput, gp: &Grid, part: Partition, uavs: Vec<UavPla
             unreachable_cells: part.unreachable.clone(),
             iterations: part.iterations,
             ferrying_uavs: (0..part.seeds.len())
-                .filter(|_| input.mission == Mission::Coverage)
+                .filter(|_| input.mission == MissionKind::Coverage)
                 .filter(|&u| {
                     input
                         .starts

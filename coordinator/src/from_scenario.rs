@@ -28,9 +28,9 @@
 //! [`crate::partition::PartitionParams::weight_by_interest`].
 
 use crate::error::PlanError;
-use crate::fleet::{FleetPlanInput, Mission};
+use crate::fleet::{FleetPlanInput, MissionKind};
 use field_model::{Grid, Point};
-use scenarios::{MissionKind, Scenario};
+use scenarios::Scenario;
 
 /// Uncertainty of a cell an equipment footprint sweeps over along its known route.
 pub const EQUIPMENT_UNCERTAINTY: f32 = 1.0;
@@ -50,9 +50,9 @@ impl FleetPlanInput {
         let grid = known.occupancy_at(0.0);
         let fleet = s.fleet();
         let (starts, mission) = match &s.mission().kind {
-            MissionKind::Coverage => (fleet.starts.clone(), Mission::Coverage),
-            MissionKind::PointToPoint { start, goal } => {
-                (vec![*start], Mission::PointToPoint { goal: *goal })
+            scenarios::MissionKind::Coverage => (fleet.starts.clone(), MissionKind::Coverage),
+            scenarios::MissionKind::PointToPoint { start, goal } => {
+                (vec![*start], MissionKind::PointToPoint { goal: *goal })
             }
         };
         if starts.is_empty() {

@@ -51,6 +51,7 @@ pub mod error;
 pub mod fleet;
 pub mod from_scenario;
 pub mod fuzzy;
+pub mod mission;
 pub mod partition;
 pub mod point_to_point;
 pub mod region;
@@ -64,4 +65,5 @@ pub mod transitions;
 pub mod turn;
 
 pub use error::PlanError;
-pub use fleet::{FleetPlan, FleetPlanInput, Mission, plan_fleet};
+pub use fleet::{FleetPlan, FleetPlanInput, MissionKind, plan_fleet};
+pub use mission::Mission;

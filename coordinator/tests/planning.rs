@@ -4,7 +4,7 @@ use coordinator::checks::*;
 use coordinator::coverage::{CoverageParams, CoverageProblem, CoverageSetup};
 use coordinator::ega::fitness::FuzzyFitness;
 use coordinator::ega::{EgaParams, GeneticProblem, MutationMode};
-use coordinator::fleet::{FleetPlanInput, Mission, plan_fleet};
+use coordinator::fleet::{FleetPlanInput, MissionKind, plan_fleet};
 use coordinator::point_to_point::{
     PointToPointParams, PointToPointProblem, PointToPointSetup, plan_point_to_point,
 };
@@ -307,7 +307,7 @@ fn svg_draws_regions_routes_and_starts() {
 fn point_to_point_mission_through_the_fleet_entry() {
     let (g, s, d) = testbed::paper_like_map(2);
     let mut input = FleetPlanInput::coverage(g, vec![s], 1000.0, 4);
-    input.mission = Mission::PointToPoint { goal: d };
+    input.mission = MissionKind::PointToPoint { goal: d };
     input.refine = RefineParams {
         speck_radius_m: 0.0,
         gap_radius_m: 0.0,

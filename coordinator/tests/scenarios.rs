@@ -6,7 +6,7 @@
 //! measured by `bench::plan_bench` (`agrifleet bench plan`), never asserted.
 
 use coordinator::checks::*;
-use coordinator::fleet::{FleetPlan, FleetPlanInput, Mission, plan_fleet};
+use coordinator::fleet::{FleetPlan, FleetPlanInput, MissionKind, plan_fleet};
 use field_model::Point;
 use scenarios::{Scenario, find_shipped};
 
@@ -63,7 +63,7 @@ fn from_scenario_maps_every_planning_key() {
     assert_eq!(input.partition.max_iterations, 200);
     assert_eq!(input.partition.target_imbalance, 1.02);
     assert_eq!(input.seed, 2);
-    assert_eq!(input.mission, Mission::Coverage);
+    assert_eq!(input.mission, MissionKind::Coverage);
     // The tractor is unknown to the coordinator: nothing uncertain is known.
     assert!(input.uncertainty.is_none());
     // The hidden branch is not in G.
@@ -92,7 +92,7 @@ fn from_scenario_maps_every_planning_key() {
     let input = FleetPlanInput::from_scenario(&s).expect("input");
     assert_eq!(
         input.mission,
-        Mission::PointToPoint {
+        MissionKind::PointToPoint {
             goal: Point::new(89_750.0, 89_750.0)
         }
     );
@@ -152,7 +152,7 @@ fn plan_and_check(name: &str) -> (FleetPlanInput, FleetPlan) {
     let starts = input.start_cells(&gp).expect("starts");
     let turn = input.turn_limit();
     match input.mission {
-        Mission::Coverage => {
+        MissionKind::Coverage => {
             check_cells_to_cover(&gp, &plan, &starts).unwrap_or_else(|e| panic!("{name}: {e}"));
             check_full_coverage(&gp, &plan).unwrap_or_else(|e| panic!("{name}: {e}"));
             check_regions_connected(&gp, &plan, &starts).unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -182,7 +182,7 @@ fn plan_and_check(name: &str) -> (FleetPlanInput, FleetPlan) {
                 assert_eq!(u.route.first(), input.starts.get(u.uav), "{name}");
             }
         }
-        Mission::PointToPoint { goal } => {
+        MissionKind::PointToPoint { goal } => {
             // The paper's experiment keeps its margin by exact clearance on G (see
             // point_to_point.rs), not by line of sight on the dilated G'.
             let u = &plan.uavs[0];

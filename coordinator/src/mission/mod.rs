@@ -1,0 +1,976 @@
+//! The coordinator's mission as a sans-io state machine, as the agent's `Agent` is:
+//! messages in through [`Mission::handle`], the lock-step clock driven by
+//! [`Mission::begin_tick`] / [`Mission::end_tick`], messages out through an
+//! [`Outputs`] sink, and the report from [`Mission::report`]. No bus, no clock, no
+//! files: `run::run` feeds it from a transport, the tests feed it by hand.
+//!
+//! One mission goes through three stages:
+//! 1. **Joining**: [`Input::Hello`] admits the expected UAVs; [`Mission::start`] then
+//!    publishes the field, the EGA's plans and the running status.
+//! 2. **Ticking**: each tick [`Mission::begin_tick`] gives the clock to publish;
+//!    telemetry and obstacle reports come in until [`Mission::tick_complete`] (or the
+//!    caller gives up on the stragglers with [`Mission::drop_stragglers`]); then
+//!    [`Mission::end_tick`] credits coverage, merges reports into the map, replans,
+//!    reassigns and decides whether the mission is over.
+//! 3. **Ended**: [`Mission::finish`] publishes the final coverage and status; the
+//!    agents' last telemetry still comes in, and [`Mission::report`] writes the
+//!    figures.
+//!
+//! Every decision depends on the inputs and their order within a tick as far as the
+//! barrier fixes it (UAV order, report sequence), never on arrival times, so the
+//! same scenario and seed give the same report whatever the transport.
+
+mod credit;
+mod records;
+mod report;
+#[cfg(test)]
+mod tests;
+
+pub use records::{EGA_FLEET_PLANNER, EGA_REMAINDER_PLANNER, RemainderCall};
+pub use report::{MissionReport, RunFigures, UavReport};
+
+use crate::error::PlanError;
+use crate::fleet::{FleetPlan, FleetPlanInput, MissionKind, plan_fleet};
+use crate::replan::{FieldChange, affected_uavs, replan_remainder};
+use field_model::dynamic::DynamicField;
+use field_model::{Cell, Grid, Point};
+use protocol::msg::{
+    AgentHello, Barrier, Body, Clock, FieldUpdate, FlightState, MessageRef, MissionPhase,
+    MissionStatus, MissionSummary, ObstacleMotion, ObstacleReport, PeerFix, PlanReason, Step,
+    Telemetry, UavId,
+};
+use std::collections::{BTreeMap, BTreeSet};
+use std::time::Instant;
+
+/// Shortest simulated time between two global replans of one UAV, seconds.
+pub const GLOBAL_REPLAN_INTERVAL_S: f64 = 5.0;
+/// How long a UAV must have reported Done before its region's uncovered cells are
+/// replanned for it, seconds (its last covered cells arrive with its telemetry).
+pub const CLEANUP_AFTER_DONE_S: f64 = 1.0;
+/// A UAV that has held Unsafe this long (no safe route from where it is, say inside a
+/// block of crop that grew past the flight floor) hands its uncovered cells to the
+/// others, as a lost one does, simulated seconds.
+pub const STUCK_UNSAFE_S: f64 = 60.0;
+/// Cleanup replans one UAV may get after it reported Done.
+const MAX_CLEANUPS: u32 = 5;
+/// Ticks between two coverage messages.
+const COVERAGE_EVERY_TICKS: u64 = 4;
+
+/// Where the mission's messages go: the bus in a coordinator process, a `Vec` in a
+/// test. `sim_s` is the simulated time the message is stamped with.
+pub trait Outputs {
+    /// Publishes `body`.
+    fn send(&mut self, sim_s: f64, body: Body) -> Result<(), protocol::Error>;
+}
+
+impl Outputs for Vec<(f64, Body)> {
+    fn send(&mut self, sim_s: f64, body: Body) -> Result<(), protocol::Error> {
+        self.push((sim_s, body));
+        Ok(())
+    }
+}
+
+/// Where a remainder replan runs. The coordinator process runs it on a thread at the
+/// lowest priority (it only holds up the next tick, while agents applying a sensed
+/// obstacle meanwhile must not queue behind it for a core); [`Inline`] runs it here.
+pub trait Background {
+    /// Runs `job` to its end and returns its result.
+    fn run<T: Send>(&mut self, name: &str, job: impl FnOnce() -> T + Send) -> T;
+}
+
+/// Runs background jobs on the calling thread.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Inline;
+
+impl Background for Inline {
+    fn run<T: Send>(&mut self, _name: &str, job: impl FnOnce() -> T + Send) -> T {
+        job()
+    }
+}
+
+/// What stops a mission.
+#[derive(Debug, thiserror::Error)]
+pub enum MissionError {
+    /// Publishing an output or encoding a planning record failed.
+    #[error("transport: {0}")]
+    Transport(#[from] protocol::Error),
+    /// Planning failed (e.g. a start inside an obstacle).
+    #[error("planning: {0}")]
+    Plan(#[from] PlanError),
+    /// A call that does not fit the mission's stage (a bug in the caller).
+    #[error("{call} called while the mission is {stage:?}")]
+    Stage {
+        /// The call.
+        call: &'static str,
+        /// The stage it was called in.
+        stage: Stage,
+    },
+}
+
+/// What a mission hears.
+#[derive(Clone, Debug)]
+pub enum Input {
+    /// An agent is up.
+    Hello(AgentHello),
+    /// An agent's telemetry.
+    Telemetry(Telemetry),
+    /// An agent sensed cells the map did not know; `msg` names the message.
+    ObstacleReport {
+        /// Sender and sequence number of the message.
+        msg: MessageRef,
+        /// The report.
+        report: ObstacleReport,
+    },
+    /// An agent's liveliness token vanished.
+    Vanished(UavId),
+}
+
+/// Where a mission is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Waiting for the agents' hellos.
+    Joining,
+    /// Between two ticks.
+    Between,
+    /// A tick is released; telemetry closing it is coming in.
+    InTick,
+    /// The mission is decided; [`Mission::finish`] publishes its end.
+    Over,
+    /// The end is published; the agents' last messages are coming in.
+    Ended,
+}
+
+/// What the coordinator knows of one agent.
+#[derive(Clone, Debug)]
+struct AgentView {
+    uav: UavId,
+    alive: bool,
+    last: Option<Telemetry>,
+    plan_version: u64,
+    /// Plan versions for which a cleanup replan was already tried after Done.
+    cleanup_tried: BTreeSet<u64>,
+    cleanups: u32,
+    /// Consecutive ticks it reported Done.
+    done_ticks: u32,
+    /// Consecutive ticks it reported Unsafe.
+    unsafe_ticks: u32,
+    /// Simulated time of its last global replan.
+    last_global_replan_s: f64,
+    /// A global replan is wanted (the map changed under its route).
+    replan_wanted: bool,
+    /// Header sequence number of the last obstacle report it says it sent.
+    last_report_seq: Option<u64>,
+    /// Header sequence number of the latest obstacle report received from it.
+    received_report_seq: Option<u64>,
+    /// Messages it published, from its last telemetry after the end.
+    final_count: Option<u64>,
+}
+
+impl AgentView {
+    fn new(uav: UavId) -> Self {
+        AgentView {
+            uav,
+            alive: true,
+            last: None,
+            plan_version: 0,
+            cleanup_tried: BTreeSet::new(),
+            cleanups: 0,
+            done_ticks: 0,
+            unsafe_ticks: 0,
+            last_global_replan_s: f64::NEG_INFINITY,
+            replan_wanted: false,
+            last_report_seq: None,
+            received_report_seq: None,
+            final_count: None,
+        }
+    }
+
+    fn state(&self) -> Option<FlightState> {
+        self.last.as_ref().map(|t| t.state)
+    }
+
+    fn position(&self) -> Option<Point> {
+        self.last
+            .as_ref()
+            .map(|t| Point::new(t.position[0], t.position[1]))
+    }
+
+    /// Its telemetry is in for the tick and so is every obstacle report it says it
+    /// sent (they travel on another topic).
+    fn closed_tick(&self) -> bool {
+        self.last_report_seq
+            .is_none_or(|s| self.received_report_seq.is_some_and(|r| r >= s))
+    }
+}
+
+/// The tick being flown.
+#[derive(Clone, Debug, Default)]
+struct OpenTick {
+    /// Agents alive when it was released: the ones it waits for.
+    live: Vec<UavId>,
+    /// Agents whose telemetry closing it is in.
+    telemetry_in: BTreeSet<UavId>,
+    /// Agents done with it (telemetry and reports in).
+    done: BTreeSet<UavId>,
+    /// Cells each agent covered during it.
+    covered: BTreeMap<UavId, Vec<Cell>>,
+}
+
+/// The closest approach of two airborne UAVs.
+#[derive(Clone, Copy, Debug)]
+struct Approach {
+    distance_m: f64,
+    sim_s: f64,
+    pair: (UavId, UavId),
+    midpoint: Point,
+}
+
+/// Progress figures for a log line.
+#[derive(Clone, Copy, Debug)]
+pub struct Progress {
+    /// Simulated time, seconds.
+    pub sim_s: f64,
+    /// Ticks flown.
+    pub tick: u64,
+    /// Cells covered.
+    pub covered: u64,
+    /// Cells to cover.
+    pub to_cover: u64,
+    /// Agents alive.
+    pub live: usize,
+}
+
+/// One coverage or point-to-point mission, from the agents' hellos to the report.
+#[derive(Debug)]
+pub struct Mission {
+    scenario: scenarios::Scenario,
+    step_s: f64,
+    time_factor: f64,
+    stage: Stage,
+    /// The UAVs the mission waits for.
+    expected: Vec<UavId>,
+    joined: BTreeSet<UavId>,
+    /// Known events (growth, obstructions) that change the map over time; known
+    /// equipment is left out (agents sense it).
+    known_events: DynamicField,
+    /// The planning input; its grid is the known field G.
+    input: FleetPlanInput,
+    /// G' (the refined map) of `input.grid`.
+    gp: Grid,
+    field_version: u64,
+    plan: Option<FleetPlan>,
+    planning_s: f64,
+    /// Planning records published so far (the next record's call id).
+    calls: u64,
+    agents: BTreeMap<UavId, AgentView>,
+    /// Free cells of G at the start, and how many.
+    free_at_start: Vec<bool>,
+    covered: Vec<bool>,
+    covered_by: BTreeMap<UavId, u64>,
+    /// Obstacle reports received and not merged yet.
+    pending_reports: Vec<(MessageRef, ObstacleReport)>,
+    open: OpenTick,
+    /// UAVs whose uncovered cells went to others.
+    reassigned: BTreeSet<UavId>,
+    global_replans: u64,
+    collision_distance_m: f64,
+    uav_collisions: u64,
+    closest: Option<Approach>,
+    tick: u64,
+    sim_s: f64,
+    failure: Option<String>,
+    summary: Option<MissionSummary>,
+}
+
+impl Mission {
+    /// A mission of `scenario` ticking `step_s` simulated seconds at a time (the
+    /// clock says `time_factor` to the agents). Fails when the scenario cannot be
+    /// planned on (e.g. a start inside an obstacle).
+    pub fn new(
+        scenario: scenarios::Scenario,
+        step_s: f64,
+        time_factor: f64,
+    ) -> Result<Self, MissionError> {
+        let expected: Vec<UavId> = match &scenario.mission().kind {
+            scenarios::MissionKind::Coverage => {
+                (0..scenario.fleet().starts.len() as UavId).collect()
+            }
+            scenarios::MissionKind::PointToPoint { .. } => vec![0],
+        };
+        let mut known_events = scenario.known_field();
+        // Known equipment moves every tick; agents sense it. The map the EGA plans on
+        // holds what stays: static obstacles, crops and obstructions.
+        known_events.equipment.clear();
+        known_events.invalidate();
+        let input = FleetPlanInput::from_scenario(&scenario)?;
+        let gp = input.refined()?;
+        let cells = input.grid.len();
+        let free_at_start = (0..cells).map(|i| input.grid.is_free_index(i)).collect();
+        let collision_distance_m =
+            0.5 * scenario.fleet().safety_margin_m.max(input.grid.cell_size());
+        let agents = expected.iter().map(|&u| (u, AgentView::new(u))).collect();
+        Ok(Mission {
+            scenario,
+            step_s,
+            time_factor,
+            stage: Stage::Joining,
+            expected,
+            joined: BTreeSet::new(),
+            known_events,
+            input,
+            gp,
+            field_version: 0,
+            plan: None,
+            planning_s: 0.0,
+            calls: 0,
+            agents,
+            free_at_start,
+            covered: vec![false; cells],
+            covered_by: BTreeMap::new(),
+            pending_reports: Vec::new(),
+            open: OpenTick::default(),
+            reassigned: BTreeSet::new(),
+            global_replans: 0,
+            collision_distance_m,
+            uav_collisions: 0,
+            closest: None,
+            tick: 0,
+            sim_s: 0.0,
+            failure: None,
+            summary: None,
+        })
+    }
+
+    /// The stage it is in.
+    pub fn stage(&self) -> Stage {
+        self.stage
+    }
+
+    /// The UAVs it waits for.
+    pub fn expected(&self) -> &[UavId] {
+        &self.expected
+    }
+
+    /// Expected UAVs that have not said hello yet.
+    pub fn missing(&self) -> Vec<UavId> {
+        let joined = &self.joined;
+        self.expected
+            .iter()
+            .copied()
+            .filter(|u| !joined.contains(u))
+            .collect()
+    }
+
+    /// Every expected UAV said hello.
+    pub fn all_joined(&self) -> bool {
+        self.joined.len() == self.expected.len()
+    }
+
+    /// Whether the mission is a point-to-point flight (else coverage).
+    pub fn point_to_point(&self) -> bool {
+        matches!(self.input.mission, MissionKind::PointToPoint { .. })
+    }
+
+    /// The known field G as planned on now.
+    pub fn known_field(&self) -> &Grid {
+        &self.input.grid
+    }
+
+    /// The field map message of version `field_version` for agents that join.
+    pub fn field_map(&self) -> protocol::msg::FieldMap {
+        records::field_map(&self.input.grid, self.field_version)
+    }
+
+    /// Takes one input. What an input means depends on the stage: hellos count while
+    /// joining, telemetry closing the open tick and obstacle reports while ticking,
+    /// an agent's last telemetry after the end; the rest is ignored.
+    pub fn handle(&mut self, input: Input) {
+        match (self.stage, input) {
+            (Stage::Joining, Input::Hello(h)) => self.admit(&h),
+            (Stage::InTick | Stage::Between, Input::ObstacleReport { msg, report }) => {
+                self.take_report(msg, report);
+            }
+            (Stage::InTick, Input::Telemetry(t)) => self.tick_telemetry(t),
+            (Stage::InTick | Stage::Between, Input::Vanished(u)) => self.vanish(u),
+            (Stage::Over | Stage::Ended, Input::Telemetry(t)) => self.last_telemetry(t),
+            _ => {}
+        }
+        if self.stage == Stage::InTick {
+            self.update_done();
+        }
+    }
+
+    fn admit(&mut self, h: &AgentHello) {
+        if self.expected.contains(&h.uav) && self.joined.insert(h.uav) {
+            tracing::info!(uav = h.uav, host = %h.host, pid = h.pid, "agent joined");
+        }
+    }
+
+    fn take_report(&mut self, msg: MessageRef, report: ObstacleReport) {
+        if let Some(a) = self.agents.get_mut(&report.reporter) {
+            a.received_report_seq = Some(a.received_report_seq.map_or(msg.seq, |s| s.max(msg.seq)));
+        }
+        self.pending_reports.push((msg, report));
+    }
+
+    fn vanish(&mut self, u: UavId) {
+        if let Some(a) = self.agents.get_mut(&u)
+            && a.alive
+        {
+            tracing::warn!(uav = u, sim_s = self.sim_s, "agent vanished");
+            a.alive = false;
+        }
+    }
+
+    /// An agent's last telemetry, after the end: its final message count.
+    fn last_telemetry(&mut self, t: Telemetry) {
+        if let Some(step) = &t.step
+            && step.last
+            && let Some(a) = self.agents.get_mut(&t.uav)
+        {
+            a.final_count = Some(step.messages_published);
+            a.last = Some(t);
+        }
+    }
+
+    fn tick_telemetry(&mut self, t: Telemetry) {
+        let Some(step) = &t.step else { return };
+        if step.tick != self.tick {
+            return;
+        }
+        let Some(a) = self.agents.get_mut(&t.uav) else {
+            return;
+        };
+        a.last_report_seq = step.last_report_seq.or(a.last_report_seq);
+        let cells = records::cells_of(&t.covered, &self.input.grid);
+        self.open.covered.insert(t.uav, cells);
+        a.done_ticks = if t.state == FlightState::Done {
+            a.done_ticks + 1
+        } else {
+            0
+        };
+        a.unsafe_ticks = if t.state == FlightState::Unsafe {
+            a.unsafe_ticks + 1
+        } else {
+            0
+        };
+        self.open.telemetry_in.insert(t.uav);
+        a.last = Some(t);
+    }
+
+    fn update_done(&mut self) {
+        for u in &self.open.telemetry_in {
+            if self.agents.get(u).is_some_and(AgentView::closed_tick) {
+                self.open.done.insert(*u);
+            }
+        }
+    }
+
+    /// Publishes the field map (version 0), plans every route with the EGA and
+    /// publishes the plans and the running status. Call once every UAV has joined.
+    pub fn start(&mut self, out: &mut impl Outputs) -> Result<(), MissionError> {
+        self.expect(Stage::Joining, "start")?;
+        out.send(0.0, Body::FieldMap(self.field_map()))?;
+        let t_plan = Instant::now();
+        tracing::info!(
+            uavs = self.input.starts.len(),
+            cells = self.input.grid.len(),
+            "planning every route with the EGA"
+        );
+        let plan = plan_fleet(&self.input, None)?;
+        self.planning_s = t_plan.elapsed().as_secs_f64();
+        tracing::info!(planning_s = self.planning_s, "plans ready");
+        let record = records::planning_record(
+            EGA_FLEET_PLANNER,
+            0,
+            None,
+            &self.input,
+            &plan,
+            self.planning_s,
+        )?;
+        out.send(0.0, Body::PlanningRecord(record))?;
+        self.calls = 1;
+        for u in &plan.uavs {
+            let id = u.uav as UavId;
+            let region = records::region_of(&plan.partition.region_cells(u.uav));
+            let msg = records::plan_message(u, 1, self.field_version, PlanReason::Initial, region);
+            out.send(0.0, Body::Plan(msg))?;
+            if let Some(a) = self.agents.get_mut(&id) {
+                a.plan_version = 1;
+            }
+        }
+        self.plan = Some(plan);
+        out.send(
+            0.0,
+            Body::MissionStatus(MissionStatus {
+                phase: MissionPhase::Running,
+                summary: None,
+            }),
+        )?;
+        self.stage = Stage::Between;
+        Ok(())
+    }
+
+    /// Wall seconds the initial plan took.
+    pub fn planning_s(&self) -> f64 {
+        self.planning_s
+    }
+
+    /// Releases the next tick: the clock to publish, stamped at its start time. `None`
+    /// when no agent is left alive, which ends the mission as failed.
+    pub fn begin_tick(&mut self) -> Result<Option<(f64, Clock)>, MissionError> {
+        self.expect(Stage::Between, "begin_tick")?;
+        self.tick += 1;
+        let t0 = self.tick_start_s();
+        let live: Vec<UavId> = self.alive().map(|a| a.uav).collect();
+        if live.is_empty() {
+            self.failure = Some("every agent vanished".into());
+            self.stage = Stage::Over;
+            return Ok(None);
+        }
+        let barrier = Barrier {
+            plans: self.alive().map(|a| (a.uav, a.plan_version)).collect(),
+            field_version: self.field_version,
+            reports: self
+                .agents
+                .values()
+                .filter_map(|a| a.last_report_seq.map(|s| (a.uav, s)))
+                .collect(),
+            agents: live.clone(),
+        };
+        // The telemetry that closed the previous tick, relayed to every agent.
+        let tick = self.tick;
+        let peers: Vec<PeerFix> = self
+            .alive()
+            .filter_map(|a| a.last.as_ref())
+            .filter(|t| t.step.as_ref().is_some_and(|s| s.tick + 1 == tick))
+            .map(PeerFix::of)
+            .collect();
+        self.open = OpenTick {
+            live,
+            ..OpenTick::default()
+        };
+        self.stage = Stage::InTick;
+        let clock = Clock {
+            sim_time_s: t0,
+            time_factor: self.time_factor,
+            paused: false,
+            step: Some(Step {
+                tick,
+                step_s: self.step_s,
+                barrier,
+                peers,
+            }),
+        };
+        Ok(Some((t0, clock)))
+    }
+
+    /// Every agent the open tick waits for is done with it or gone.
+    pub fn tick_complete(&self) -> bool {
+        self.open
+            .live
+            .iter()
+            .all(|u| self.open.done.contains(u) || self.agents.get(u).is_none_or(|a| !a.alive))
+    }
+
+    /// Agents of the open tick not done with it yet.
+    pub fn stragglers(&self) -> Vec<UavId> {
+        self.open
+            .live
+            .iter()
+            .copied()
+            .filter(|u| !self.open.done.contains(u))
+            .collect()
+    }
+
+    /// Gives up on the agents that did not finish the open tick: they count as gone.
+    pub fn drop_stragglers(&mut self) {
+        for u in self.stragglers() {
+            if let Some(a) = self.agents.get_mut(&u) {
+                tracing::warn!(
+                    uav = u,
+                    tick = self.tick,
+                    "agent did not finish the tick in time; dropping it"
+                );
+                a.alive = false;
+            }
+        }
+    }
+
+    /// Closes the open tick: credits the covered cells, measures separation, merges
+    /// reports and known events into the map, replans what changed, reassigns the
+    /// work of agents gone or stuck, publishes coverage and decides whether the
+    /// mission is over ([`Mission::is_over`]).
+    pub fn end_tick(
+        &mut self,
+        out: &mut impl Outputs,
+        background: &mut impl Background,
+    ) -> Result<(), MissionError> {
+        self.expect(Stage::InTick, "end_tick")?;
+        let t0 = self.tick_start_s();
+        self.sim_s = t0 + self.step_s;
+        self.credit_coverage();
+        self.measure_separation();
+        self.merge_changes(t0, out)?;
+        let mut replanned = self.due_replans();
+        replanned.extend(self.reassign_lost());
+        replanned.extend(self.due_cleanups());
+        for id in replanned {
+            self.replan(id, out, background)?;
+        }
+        let (to_cover, done_cells) = self.coverage_counts();
+        if self.tick.is_multiple_of(COVERAGE_EVERY_TICKS) {
+            out.send(self.sim_s, Body::Coverage(self.coverage_message()))?;
+        }
+        self.stage = match self.decide_end(to_cover, done_cells) {
+            Some(failure) => {
+                self.failure = failure;
+                Stage::Over
+            }
+            None => Stage::Between,
+        };
+        Ok(())
+    }
+
+    /// The mission is decided: publish its end with [`Mission::finish`].
+    pub fn is_over(&self) -> bool {
+        matches!(self.stage, Stage::Over | Stage::Ended)
+    }
+
+    /// Figures for a progress log line.
+    pub fn progress(&self) -> Progress {
+        let (to_cover, covered) = self.coverage_counts();
+        Progress {
+            sim_s: self.sim_s,
+            tick: self.tick,
+            covered,
+            to_cover,
+            live: self.alive().count(),
+        }
+    }
+
+    /// The simulated time the open (or last) tick started at.
+    fn tick_start_s(&self) -> f64 {
+        self.tick.saturating_sub(1) as f64 * self.step_s
+    }
+
+    fn alive(&self) -> impl Iterator<Item = &AgentView> {
+        self.agents.values().filter(|a| a.alive)
+    }
+
+    fn expect(&self, stage: Stage, call: &'static str) -> Result<(), MissionError> {
+        if self.stage == stage {
+            Ok(())
+        } else {
+            Err(MissionError::Stage {
+                call,
+                stage: self.stage,
+            })
+        }
+    }
+
+    fn plan(&self) -> &FleetPlan {
+        self.plan
+            .as_ref()
+            .expect("a mission past joining has a plan (set by start)")
+    }
+
+    /// Credits the tick's covered cells in UAV order, not arrival order, so the
+    /// report's figures do not depend on scheduling.
+    fn credit_coverage(&mut self) {
+        for (uav, cells) in std::mem::take(&mut self.open.covered) {
+            for c in cells {
+                let i = self.input.grid.index(c);
+                if !self.covered[i] {
+                    self.covered[i] = true;
+                    *self.covered_by.entry(uav).or_default() += 1;
+                }
+            }
+        }
+    }
+
+    /// Separation between airborne UAVs at this instant (a UAV whose route is
+    /// complete has landed where it ended; it takes off again with a new plan).
+    fn measure_separation(&mut self) {
+        let airborne: Vec<(UavId, Point)> = self
+            .alive()
+            .filter(|a| a.state().is_some_and(|s| s != FlightState::Done))
+            .filter_map(|a| Some((a.uav, a.position()?)))
+            .collect();
+        for (i, &(u, p)) in airborne.iter().enumerate() {
+            for &(v, q) in &airborne[i + 1..] {
+                let d = (p - q).norm();
+                if self.closest.is_none_or(|c| d < c.distance_m) {
+                    self.closest = Some(Approach {
+                        distance_m: d,
+                        sim_s: self.sim_s,
+                        pair: (u, v),
+                        midpoint: p + (q - p) * 0.5,
+                    });
+                }
+                if d < self.collision_distance_m {
+                    self.uav_collisions += 1;
+                }
+            }
+        }
+    }
+
+    /// Merges the static obstacle reports (in reporter and sequence order) and the
+    /// known events of the tick into G, publishes the field update, refines G' and
+    /// marks the UAVs whose routes the change crosses for a replan (the replan
+    /// interval decides when they replan).
+    fn merge_changes(&mut self, t0: f64, out: &mut impl Outputs) -> Result<(), MissionError> {
+        let mut reports = std::mem::take(&mut self.pending_reports);
+        reports.sort_by_key(|(r, rep)| (rep.reporter, r.seq));
+        let grid = &self.input.grid;
+        let mut changes: BTreeMap<Cell, bool> = BTreeMap::new();
+        let mut merged: Vec<MessageRef> = Vec::new();
+        for (r, rep) in reports {
+            if !matches!(rep.motion, ObstacleMotion::Static) {
+                continue;
+            }
+            for c in records::cells_of(&rep.added, grid) {
+                if grid.is_free(c) {
+                    changes.insert(c, true);
+                }
+            }
+            for c in records::cells_of(&rep.cleared, grid) {
+                if !grid.is_free(c) && self.known_events.base.is_free(c) {
+                    changes.insert(c, false);
+                }
+            }
+            merged.push(r);
+        }
+        for (c, obstacle) in self.known_events.changes_between(t0, self.sim_s) {
+            changes.insert(c, obstacle);
+        }
+        if changes.is_empty() {
+            return Ok(());
+        }
+        let list: Vec<(Cell, bool)> = changes.into_iter().collect();
+        for &(c, b) in &list {
+            self.input.grid.set_obstacle(c, b);
+        }
+        self.field_version += 1;
+        let cells_where = |obstacle: bool| -> Vec<Cell> {
+            list.iter()
+                .filter(|(_, b)| *b == obstacle)
+                .map(|(c, _)| *c)
+                .collect()
+        };
+        out.send(
+            self.sim_s,
+            Body::FieldUpdate(FieldUpdate {
+                field_version: self.field_version,
+                added: records::region_of(&cells_where(true)),
+                cleared: records::region_of(&cells_where(false)),
+                merged,
+            }),
+        )?;
+        self.gp = self.input.refined()?;
+        if !self.point_to_point() {
+            let fc: Vec<FieldChange> = list
+                .iter()
+                .map(|&(cell, obstacle)| FieldChange {
+                    cell,
+                    obstacle,
+                    time_s: self.sim_s,
+                })
+                .collect();
+            let margin = self.scenario.fleet().safety_margin_m;
+            for u in affected_uavs(&self.input.grid, self.plan(), &fc, margin) {
+                if let Some(a) = self.agents.get_mut(&(u as UavId))
+                    && a.alive
+                {
+                    a.replan_wanted = true;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// A map change under a route replans its region's remainder, at most once per
+    /// [`GLOBAL_REPLAN_INTERVAL_S`] per UAV (the agent detours locally meanwhile).
+    fn due_replans(&mut self) -> BTreeSet<UavId> {
+        let sim_s = self.sim_s;
+        let mut due = BTreeSet::new();
+        for a in self.agents.values_mut() {
+            if a.alive
+                && a.replan_wanted
+                && sim_s - a.last_global_replan_s >= GLOBAL_REPLAN_INTERVAL_S
+            {
+                a.replan_wanted = false;
+                a.last_global_replan_s = sim_s;
+                due.insert(a.uav);
+            }
+        }
+        due
+    }
+
+    /// Agents that vanished, or hold Unsafe for good: their uncovered cells go to the
+    /// nearest other agents, which replan.
+    fn reassign_lost(&mut self) -> BTreeSet<UavId> {
+        let lost: Vec<UavId> = self
+            .agents
+            .values()
+            .filter(|a| !a.alive || a.unsafe_ticks as f64 * self.step_s >= STUCK_UNSAFE_S)
+            .filter(|a| !self.reassigned.contains(&a.uav))
+            .map(|a| a.uav)
+            .collect();
+        if lost.is_empty() || self.point_to_point() {
+            return BTreeSet::new();
+        }
+        self.reassigned.extend(lost.iter().copied());
+        let receivers: Vec<(UavId, Point)> = self
+            .alive()
+            .filter(|a| !self.reassigned.contains(&a.uav))
+            .filter_map(|a| Some((a.uav, a.position()?)))
+            .collect();
+        let plan = self.plan.as_mut().expect("a ticking mission has a plan");
+        credit::reassign(plan, &self.gp, &receivers, &lost, &self.covered)
+    }
+
+    /// Agents done with their route while cells of their region remain: clean up.
+    fn due_cleanups(&mut self) -> BTreeSet<UavId> {
+        if self.point_to_point() {
+            return BTreeSet::new();
+        }
+        let plan = self.plan.as_ref().expect("a ticking mission has a plan");
+        let mut due = BTreeSet::new();
+        for a in self.agents.values_mut().filter(|a| a.alive) {
+            if a.state() == Some(FlightState::Done)
+                && a.done_ticks as f64 * self.step_s >= CLEANUP_AFTER_DONE_S
+                && !a.cleanup_tried.contains(&a.plan_version)
+                && a.cleanups < MAX_CLEANUPS
+                && credit::region_uncovered(plan, &self.gp, a.uav, &self.covered) > 0
+            {
+                a.cleanup_tried.insert(a.plan_version);
+                a.cleanups += 1;
+                due.insert(a.uav);
+            }
+        }
+        due
+    }
+
+    /// Replans the uncovered remainder of `id`'s region from where it is, records
+    /// the call and publishes the new plan (if the region has anything left).
+    fn replan(
+        &mut self,
+        id: UavId,
+        out: &mut impl Outputs,
+        background: &mut impl Background,
+    ) -> Result<(), MissionError> {
+        let Some(position) = self.agents.get(&id).and_then(AgentView::position) else {
+            return Ok(());
+        };
+        let done_cells: Vec<Cell> = self
+            .covered
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c)
+            .map(|(i, _)| self.input.grid.cell(i))
+            .collect();
+        let (input, plan, call_id) = (&self.input, self.plan(), self.calls);
+        // The record's encoding runs with the replan: both only hold up the next tick.
+        let replanned = background.run("ega-replan", || {
+            let t_call = Instant::now();
+            let result = replan_remainder(input, plan, id as usize, position, &done_cells);
+            let duration_s = t_call.elapsed().as_secs_f64();
+            result.map(|new_plan| {
+                let call = RemainderCall {
+                    input: input.clone(),
+                    previous: plan.clone(),
+                    uav: id as usize,
+                    position,
+                    covered: records::region_of(&done_cells),
+                };
+                let record = records::planning_record(
+                    EGA_REMAINDER_PLANNER,
+                    call_id,
+                    Some(id),
+                    &call,
+                    &new_plan,
+                    duration_s,
+                );
+                (new_plan, record)
+            })
+        });
+        let (new_plan, record) = match replanned {
+            Ok(p) => p,
+            Err(e) => {
+                tracing::warn!(uav = id, "remainder replan failed: {e}");
+                return Ok(());
+            }
+        };
+        out.send(self.sim_s, Body::PlanningRecord(record?))?;
+        self.calls += 1;
+        self.global_replans += 1;
+        let Some(np) = new_plan else { return Ok(()) };
+        let Some(a) = self.agents.get_mut(&id) else {
+            return Ok(());
+        };
+        a.plan_version += 1;
+        let version = a.plan_version;
+        let plan = self.plan.as_mut().expect("a ticking mission has a plan");
+        let region = records::region_of(&plan.partition.region_cells(id as usize));
+        let msg = records::plan_message(
+            &np,
+            version,
+            self.field_version,
+            PlanReason::FieldChanged,
+            region,
+        );
+        out.send(self.sim_s, Body::Plan(msg))?;
+        match plan.uavs.iter_mut().find(|u| u.uav == id as usize) {
+            Some(slot) => *slot = np,
+            None => plan.uavs.push(np),
+        }
+        Ok(())
+    }
+
+    /// Cells to cover (region cells still free in G') and how many are covered.
+    fn coverage_counts(&self) -> (u64, u64) {
+        match &self.plan {
+            Some(plan) => credit::coverage_of(plan, &self.gp, &self.covered),
+            None => (0, 0),
+        }
+    }
+
+    fn coverage_message(&self) -> protocol::msg::Coverage {
+        let (to_cover, done) = self.coverage_counts();
+        let uavs: Vec<UavId> = self.agents.keys().copied().collect();
+        credit::coverage_message(self.plan(), &self.gp, &self.covered, &uavs, to_cover, done)
+    }
+
+    /// `Some(failure)` when the mission is over after this tick: every cell covered,
+    /// every UAV done with nothing left to clean up, the point-to-point UAV arrived, or
+    /// the simulated time limit reached.
+    fn decide_end(&self, to_cover: u64, done_cells: u64) -> Option<Option<String>> {
+        let all_done = self.alive().all(|a| a.state() == Some(FlightState::Done));
+        if self.point_to_point() {
+            if all_done {
+                return Some(None);
+            }
+        } else if done_cells >= to_cover
+            || (all_done
+                && self.alive().all(|a| {
+                    a.cleanup_tried.contains(&a.plan_version) || a.cleanups >= MAX_CLEANUPS
+                }))
+        {
+            return Some((done_cells < to_cover).then(|| {
+                format!(
+                    "{} of {} cells to cover were left uncovered when every UAV had finished",
+                    to_cover - done_cells,
+                    to_cover
+                )
+            }));
+        }
+        let max_sim_s = self.scenario.mission().max_sim_s;
+        if self.sim_s >= max_sim_s {
+            return Some(Some(format!(
+                "mission.max_sim_s = {max_sim_s} s reached with {done_cells} of {to_cover} cells covered"
+            )));
+        }
+        None
+    }
+}
