@@ -56,6 +56,7 @@ pub mod agent;
 pub mod bench;
 pub mod error;
 pub mod idstar;
+pub mod node;
 pub mod run;
 pub mod sim;
 
