@@ -3,6 +3,10 @@
 //!
 //! Every test gets its own directory (and so its own fleet id, log and report), and
 //! every wait has a timeout; no test asserts a run time.
+//!
+//! [`harness`] flies a whole fleet in one thread, without a bus.
+
+pub mod harness;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};

@@ -1,0 +1,160 @@
+//! A whole fleet in one thread: one [`Mission`] and one [`AgentNode`] per UAV, their
+//! messages carried as encoded bytes in a fixed order, no bus, no process, no clock.
+//! Outcomes of the real fleet do not depend on scheduling (docs/RUNTIME.md), so this
+//! flies the same mission as `agrifleet up` does over zenoh or iceoryx2; the system
+//! tests compare the reports.
+//!
+//! The order: the coordinator's messages reach every agent before they fly a tick;
+//! each agent flies it in UAV order; what they published reaches the coordinator and
+//! every peer (which applies peers' reports early, as a waiting agent does) in UAV
+//! order once all have flown.
+
+use coordinator::mission::{Inline, Input, Mission, MissionError, MissionReport, RunFigures};
+use drone_agent::node::{AgentNode, NodeError};
+use drone_agent::run::AgentRunConfig;
+use protocol::msg::{Body, Envelope, MessageRef, Stamper};
+use protocol::topic::{FleetId, sender};
+
+/// What stops the harness.
+#[derive(Debug, thiserror::Error)]
+pub enum HarnessError {
+    /// The mission failed to step.
+    #[error("mission: {0}")]
+    Mission(#[from] MissionError),
+    /// An agent failed to step.
+    #[error("agent: {0}")]
+    Agent(#[from] NodeError),
+    /// Encoding or decoding failed.
+    #[error("protocol: {0}")]
+    Protocol(#[from] protocol::Error),
+    /// A tick did not close with every agent's telemetry and reports.
+    #[error("tick {0} did not close: waiting for uav {1:?}")]
+    Stuck(u64, Vec<u32>),
+}
+
+/// The fleet of `scenario`, ready to fly.
+pub struct Harness {
+    mission: Mission,
+    agents: Vec<AgentNode>,
+    coordinator: Stamper,
+}
+
+impl Harness {
+    /// A mission of `scenario` at the coordinator's default tick and the agents'
+    /// default sub-step.
+    pub fn new(scenario: &scenarios::Scenario) -> Result<Self, HarnessError> {
+        let fleet = FleetId::new("harness")?;
+        let step_s = coordinator::run::default_step_s(scenario);
+        let mission = Mission::new(scenario.clone(), step_s, f64::INFINITY)?;
+        let agents = mission
+            .expected()
+            .iter()
+            .map(|&u| {
+                let sub_step_s = AgentRunConfig::new(scenario.clone(), u, fleet.clone()).sub_step_s;
+                AgentNode::new(scenario, u, &fleet, sub_step_s)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Harness {
+            mission,
+            agents,
+            coordinator: Stamper::new(&fleet, sender::COORDINATOR)?,
+        })
+    }
+
+    /// Flies the mission to its end and returns the report (transport "harness", no
+    /// log).
+    pub fn fly(mut self) -> Result<MissionReport, HarnessError> {
+        let mut hellos = Vec::new();
+        for a in &mut self.agents {
+            a.hello(&mut hellos, 0, "harness".into())?;
+        }
+        self.deliver_to_mission(&hellos)?;
+        let mut out = Vec::new();
+        self.mission.start(&mut out)?;
+        self.deliver_to_agents(out)?;
+        while let Some((t0, clock)) = self.mission.begin_tick()? {
+            self.deliver_to_agents(vec![(t0, Body::Clock(clock))])?;
+            let mut flown = Vec::new();
+            for a in &mut self.agents {
+                a.fly_tick(&mut flown)?;
+            }
+            self.deliver_to_peers(&flown)?;
+            self.deliver_to_mission(&flown)?;
+            if !self.mission.tick_complete() {
+                let tick = self.mission.progress().tick;
+                return Err(HarnessError::Stuck(tick, self.mission.stragglers()));
+            }
+            let mut out = Vec::new();
+            self.mission.end_tick(&mut out, &mut Inline)?;
+            self.deliver_to_agents(out)?;
+            if self.mission.is_over() {
+                break;
+            }
+        }
+        let mut out = Vec::new();
+        let published = self.coordinator.next_seq();
+        self.mission.finish(&mut out, published, 0.0)?;
+        self.deliver_to_agents(out)?;
+        let mut last = Vec::new();
+        for a in &mut self.agents {
+            a.farewell(&mut last)?;
+        }
+        self.deliver_to_mission(&last)?;
+        let messages_published = self.coordinator.next_seq() + self.mission.agents_published();
+        Ok(self.mission.report(&RunFigures {
+            transport: "harness".into(),
+            messages_published,
+            messages_logged: 0,
+            wall_s: 0.0,
+            log: None,
+        })?)
+    }
+
+    /// Stamps the coordinator's messages and hands their bytes to every agent.
+    fn deliver_to_agents(&mut self, out: Vec<(f64, Body)>) -> Result<(), HarnessError> {
+        for (sim_s, body) in out {
+            let bytes = protocol::codec::encode(&self.coordinator.stamp(sim_s, body))?;
+            for a in &mut self.agents {
+                a.accept(&bytes);
+            }
+        }
+        Ok(())
+    }
+
+    /// Hands agents' messages to every other agent, which then applies the reports
+    /// among them early. What that publishes (acknowledgements, replan records) no
+    /// agent or mission acts on.
+    fn deliver_to_peers(&mut self, sent: &[Envelope]) -> Result<(), HarnessError> {
+        for env in sent {
+            let bytes = protocol::codec::encode(env)?;
+            for a in &mut self.agents {
+                if sender::uav(a.uav()) != env.header.sender {
+                    a.accept(&bytes);
+                }
+            }
+        }
+        let mut acks = Vec::new();
+        for a in &mut self.agents {
+            a.apply_early(&mut acks)?;
+        }
+        Ok(())
+    }
+
+    /// Hands agents' messages, decoded from their bytes, to the mission.
+    fn deliver_to_mission(&mut self, sent: &[Envelope]) -> Result<(), HarnessError> {
+        for env in sent {
+            let env = protocol::codec::decode(&protocol::codec::encode(env)?)?;
+            let input = match env.body {
+                Body::AgentHello(h) => Input::Hello(h),
+                Body::Telemetry(t) => Input::Telemetry(t),
+                Body::ObstacleReport(report) => Input::ObstacleReport {
+                    msg: MessageRef::to(&env.header),
+                    report,
+                },
+                _ => continue,
+            };
+            self.mission.handle(input);
+        }
+        Ok(())
+    }
+}
