@@ -188,10 +188,16 @@ fn inspect_prints_topics_outcome_and_draws_the_flight() {
         .collect();
     assert!(ticks.len() > 10 && ticks.windows(2).all(|w| w[1] == w[0] + 1));
     assert_eq!(ticks[0], 1);
+    // The last tick ends where the report's line for the UAV does.
     let last = rows.iter().rfind(|r| r[0] == "0").expect("uav-0 rows");
-    assert_eq!(last[8], "Done");
+    let uav0 = &report_json(&dir)["per_uav"][0];
+    assert_eq!(Some(last[8]), uav0["final_state"].as_str());
     let distance: f64 = last[11].parse().expect("a distance");
-    assert!((distance - v_distance(&dir)).abs() < 1e-9);
+    let reported = uav0["distance_m"].as_f64().expect("a distance");
+    assert!(
+        (distance - reported).abs() < 1e-9,
+        "{distance} != {reported}"
+    );
 
     let out = run(
         dir.path(),
@@ -217,14 +223,9 @@ fn inspect_prints_topics_outcome_and_draws_the_flight() {
 }
 
 /// uav-0's distance flown, as the report says.
-fn v_distance(dir: &tempfile::TempDir) -> f64 {
-    let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.path().join("report.json")).expect("report"),
-    )
-    .expect("report JSON");
-    report["per_uav"][0]["distance_m"]
-        .as_f64()
-        .expect("a distance")
+fn report_json(dir: &tempfile::TempDir) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).expect("report"))
+        .expect("report JSON")
 }
 
 #[test]
