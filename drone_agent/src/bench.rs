@@ -26,8 +26,9 @@
 
 use crate::error::AgentError;
 use crate::idstar::collision::CollisionParams;
-use crate::idstar::cost::{CostParams, PlanningMap};
+use crate::idstar::cost::CostParams;
 use crate::idstar::dstar_lite::DStarLite;
+use crate::idstar::planning_map::PlanningMap;
 use crate::idstar::safety::SafetyParams;
 use crate::idstar::smooth_and_check;
 use crate::idstar::smoothing::{Smoother, SmoothingParams, critical_nodes};

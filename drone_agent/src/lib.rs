@@ -6,19 +6,27 @@
 //!   ([`idstar::cost::EnhancedCost`], also a field_model A* `CostModel`), with the
 //!   safety threshold of eq. 4.3-4.6, Bezier smoothing of eq. 4.7-4.8, the collision
 //!   check of eq. 4.9-4.12 and other UAVs as moving obstacles.
-//!   [`idstar::IdStar`] keeps one UAV's planning map current incrementally and plans
+//!   [`idstar::IdStar`] keeps one UAV's planning map
+//!   ([`idstar::planning_map::PlanningMap`]) current incrementally and plans
 //!   detours; every call's inputs and outputs are serde structs
 //!   ([`idstar::ReplanRequest`], [`idstar::ReplanOutcome`]) that re-run bit for bit.
 //! - [`sim`]: the flight model ([`sim::flight::step`]) and the line-of-sight sensor
 //!   ([`sim::sensor::sense`]) over the true world.
+//! - [`trajectory`]: the flyable path (lines, arcs, Bezier corners) the smoother
+//!   builds and the flight model flies.
 //! - [`agent`]: the [`Agent`] state machine a runtime drives with
-//!   [`Agent::handle`] and [`Agent::tick`].
+//!   [`Agent::handle`] and [`Agent::tick`], one file per concern (map updates, right
+//!   of way and escapes, detours, the flight step).
+//! - [`node`]: one agent process without its bus ([`node::AgentNode`]): the agent, its
+//!   flight simulation, what it received, and the barrier and early-report ordering;
+//!   [`run`] is the thin loop that feeds it from a transport.
 //! - [`bench`]: the D* Lite against A* comparison behind `agrifleet bench replan`.
 //!
 //! Frames, units, the turn limit and what "covered" means follow
-//! `docs/CONVENTIONS.md`. No clock, bus or file is touched here and nothing is random
-//! (the bench module reads the clock to time and seeds its generated field; nothing
-//! else does).
+//! `docs/CONVENTIONS.md`. No clock, bus or file is touched outside [`run`] and nothing
+//! is random (the bench module reads the clock to time and seeds its generated field;
+//! nothing else does). The planners need none of the bus: built alone (as `baselines`
+//! uses it), this crate compiles no transport backend.
 //!
 //! A sensed obstacle on the way, and the detour ID* plans around it:
 //!
@@ -59,6 +67,7 @@ pub mod idstar;
 pub mod node;
 pub mod run;
 pub mod sim;
+pub mod trajectory;
 
 pub use agent::{Agent, AgentConfig, AgentInput, AgentOutput, AgentState};
 pub use error::AgentError;

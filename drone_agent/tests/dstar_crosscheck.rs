@@ -4,8 +4,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use drone_agent::idstar::cost::{CostParams, PlanningMap};
+use drone_agent::idstar::cost::CostParams;
 use drone_agent::idstar::dstar_lite::{DStarLite, EdgeChange, Graph};
+use drone_agent::idstar::planning_map::PlanningMap;
 use field_model::energy::EnergyModel;
 use field_model::geometry::Vector;
 use field_model::search::SearchWorkspace;

@@ -14,8 +14,8 @@
 //! behind the UAV most).
 
 use crate::error::{AgentError, non_negative, positive};
-use crate::idstar::cost::PlanningMap;
-use crate::idstar::smoothing::Trajectory;
+use crate::idstar::planning_map::PlanningMap;
+use crate::trajectory::Trajectory;
 use field_model::geometry::{Point, Vector, angle_between};
 use field_model::{Cell, Grid};
 use serde::{Deserialize, Serialize};

@@ -15,7 +15,7 @@
 //! rotors' induced power while hovering.
 
 use crate::error::{AgentError, non_negative, positive};
-use crate::idstar::smoothing::{Trajectory, wrap_angle};
+use crate::trajectory::{Trajectory, wrap_angle};
 use field_model::energy::EnergyModel;
 use field_model::geometry::{Point, Vector};
 use serde::{Deserialize, Serialize};
