@@ -53,6 +53,12 @@
 //! ```
 
 #![deny(missing_docs)]
+// Built without a backend (the planning crates need only messages, codec and logs),
+// the transport plumbing the backends share has no user.
+#![cfg_attr(
+    not(any(feature = "zenoh", feature = "iceoryx2", feature = "inproc")),
+    allow(dead_code, unused_variables, unreachable_code)
+)]
 
 pub mod bench;
 pub mod codec;

@@ -398,15 +398,16 @@ pub enum TransportConfig {
     InProcess(self::inproc::InProcessHub),
 }
 
-/// Opens a transport.
+/// Opens a transport. Built without any backend feature (as the planning crates use
+/// this crate) there is nothing to open.
 pub fn open(config: &TransportConfig) -> Result<Arc<dyn Transport>> {
-    Ok(match config {
+    Ok(match *config {
         #[cfg(feature = "zenoh")]
-        TransportConfig::Zenoh(o) => Arc::new(self::zenoh::ZenohTransport::open(o)?),
+        TransportConfig::Zenoh(ref o) => Arc::new(self::zenoh::ZenohTransport::open(o)?),
         #[cfg(feature = "iceoryx2")]
-        TransportConfig::Iceoryx2(o) => Arc::new(self::iceoryx2::IceoryxTransport::open(o)?),
+        TransportConfig::Iceoryx2(ref o) => Arc::new(self::iceoryx2::IceoryxTransport::open(o)?),
         #[cfg(feature = "inproc")]
-        TransportConfig::InProcess(hub) => Arc::new(hub.transport()),
+        TransportConfig::InProcess(ref hub) => Arc::new(hub.transport()),
     })
 }
 
