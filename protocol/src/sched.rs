@@ -9,7 +9,8 @@
 //!
 //! The fleet's own threads ask for short time slices ([`prefer_short_slices`]), so a
 //! thread woken by a report preempts one that is busy (an agent replanning) instead
-//! of waiting out the default slice (1.4 ms here).
+//! of waiting out the default slice (docs/BENCHMARKS.md, "Figures behind design
+//! choices").
 
 /// Lowers the calling thread (not the process: Linux keeps scheduling attributes per
 /// thread) to SCHED_IDLE at nice 19, or to nice 19 where that policy is refused.
@@ -34,8 +35,8 @@ pub fn lower_this_thread() {
         tracing::debug!("cannot lower a background thread's priority: {e}");
     }
     // A new thread starts at its creator's priority and may have preempted a fleet
-    // thread on this core; the policy change alone does not hand the core back (that
-    // waited for the next scheduler tick, 4 ms here).
+    // thread on this core; the policy change alone does not hand the core back before
+    // the next scheduler tick.
     #[cfg(target_os = "linux")]
     if idle {
         std::thread::yield_now();

@@ -256,8 +256,8 @@ impl EarlyReports {
     /// Whether a report of `reporter` could still be preceded in barrier order by one
     /// this agent has not received: some lower-id peer has not finished the tick, or
     /// not every report its telemetry names has arrived. Without this a report is
-    /// applied on a snapshot whenever a lower-id peer flies, and on a 1000 x 1000
-    /// field the snapshot and the planner copy it forces cost up to hundreds of ms.
+    /// applied on a snapshot whenever a lower-id peer flies, and on a large field the
+    /// snapshot and the planner copy it forces are costly.
     fn may_be_preceded(&self, me: UavId, reporter: UavId, inbox: &Inbox) -> bool {
         self.agents.iter().any(|&u| {
             if u >= reporter || u == me {

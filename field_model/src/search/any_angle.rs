@@ -51,8 +51,8 @@
 //!   approximated; and a passage exactly as wide as the clearance allows, at an angle
 //!   the lattice does not follow, may not be found at all.
 //!
-//! Measured against an exact tangent-graph optimum on 202 random small fields
-//! (`tests/search.rs`), the worst result was 0.0044% longer.
+//! `tests/search.rs` checks it against an exact tangent-graph optimum on random small
+//! fields (the figures are in docs/BENCHMARKS.md).
 
 use super::clearance::{ClearanceMap, point_is_clear, segment_is_clear};
 use super::taut::{all_corner_discs, string_pull, tighten, wrap_corners};

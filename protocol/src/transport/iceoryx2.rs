@@ -101,15 +101,15 @@ pub struct IceoryxOptions {
     pub initial_slice_len: usize,
     /// Fallback re-scan period of pattern subscriptions (2 s by default). New
     /// services are announced on the control event, so this only bounds how late a
-    /// missed announcement is made up for; each scan reads every service's files,
-    /// which at 200 ms took half the CPU of a 3-UAV fleet.
+    /// missed announcement is made up for; each scan reads every service's files, so
+    /// a short period costs a fleet much of its CPU (docs/BENCHMARKS.md).
     pub discovery_interval: Duration,
     /// Poll period of liveliness watches: how soon a dead process is seen gone
     /// (500 ms by default; a watch polls every 50 ms at first, while no token
     /// matches and after each change, doubling up to this while nothing changes).
     /// Each poll lists the nodes of the prefix, and iceoryx2 reads every node's
-    /// details file (a whole config in TOML) to do it, about 0.4 ms a node: at
-    /// 200 ms the watches of an 8-UAV fleet took a fifth of its CPU.
+    /// details file (a whole config in TOML) to do it, so a short period costs a
+    /// large fleet much of its CPU (docs/BENCHMARKS.md).
     pub liveliness_poll: Duration,
     /// Longest a publisher waits for one full subscriber queue before it drops the
     /// sample for that subscriber.
