@@ -225,6 +225,50 @@ fn obstacle_reported_by_another_uav_is_avoided_before_it_could_be_sensed() {
     assert_replays(&log);
 }
 
+/// The coordinator echoes a merged report back as a known-map change: the agent takes
+/// the cells into its known map (they now need the margin, not T') and applies nothing
+/// to its planner twice, so the echo neither replans nor changes the route.
+#[test]
+fn the_coordinators_echo_of_an_applied_report_changes_only_the_known_map() {
+    let known = Grid::new(200, 60, 1.0).unwrap();
+    let world = TrueWorld::new(DynamicField::new(known.clone(), 1.0));
+    let config = AgentConfig::new(1, 1.0, std::f64::consts::PI / 6.0, 1.5);
+    let mut agent = Agent::new(config, known, Point::new(5.5, 30.5), 0.0).unwrap();
+    agent.handle(AgentInput::Plan(RoutePlan {
+        plan_version: 1,
+        route: vec![Point::new(5.5, 30.5), Point::new(195.5, 30.5)],
+        critical_nodes: vec![],
+    }));
+    fly(&mut agent, &world, 0.0, 1.0, 0.05);
+    let blocked: Vec<Cell> = (120..124)
+        .flat_map(|x| (28..33).map(move |y| Cell::new(x, y)))
+        .collect();
+    let out = agent.handle(AgentInput::Report(ObstacleReport {
+        reporter: 7,
+        sensed_s: 0.9,
+        added: blocked.clone(),
+        cleared: vec![],
+        moving: vec![],
+    }));
+    assert!(out.iter().any(|o| matches!(o, AgentOutput::Replanned(_))));
+    let (calls, route) = (agent.replans(), format!("{:?}", agent.trajectory()));
+    // A snapshot shares the planner until one of them changes it.
+    let snapshot = agent.clone();
+    let echo = agent.handle(AgentInput::KnownMap(
+        blocked.iter().map(|&c| (c, true)).collect(),
+    ));
+    assert!(echo.is_empty(), "the echo caused {echo:?}");
+    assert_eq!(agent.replans(), calls);
+    assert_eq!(format!("{:?}", agent.trajectory()), route);
+    assert!(
+        std::ptr::eq(snapshot.planner(), agent.planner()),
+        "the echo touched the planner (copying it away from the snapshot)"
+    );
+    let rest = fly(&mut agent, &world, 1.0, 200.0, 0.05);
+    assert_eq!(agent.state(), AgentState::Done);
+    assert!(rest.min_true_clearance_m >= 1.5 - 1e-6);
+}
+
 fn corridor_field(gap: u32) -> Grid {
     // A wall across the field at x = 30 with a gap of `gap` cells around y = 20.
     let mut g = Grid::new(60, 40, 1.0).unwrap();

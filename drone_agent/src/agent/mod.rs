@@ -657,7 +657,15 @@ impl Agent {
                         self.anticipated.remove(&c);
                     }
                 }
-                self.apply_static(&changes, &mut out);
+                // The coordinator's echo of a report this agent applied already (or
+                // sensed itself) only moves the cells into the known map; the planner
+                // takes the cells it does not hold yet, so a report is applied once.
+                let grid = self.planner.map().grid();
+                let new: Vec<(Cell, bool)> = changes
+                    .into_iter()
+                    .filter(|&(c, b)| grid.contains(c) && grid.is_free(c) == b)
+                    .collect();
+                self.apply_static(&new, &mut out);
             }
             AgentInput::Anticipated(cells) => {
                 let grid = self.planner.map().grid();
