@@ -76,13 +76,11 @@ pub(super) fn region_of(cells: &[Cell]) -> Region {
     Region::from_cells(cells.iter().map(|c| [c.x, c.y]))
 }
 
-/// The cells of `region` inside `g` (a region names cells by row spans; spans outside
-/// the grid are dropped).
+/// The cells of `region` inside `g`.
 pub(super) fn cells_of(region: &Region, g: &Grid) -> Vec<Cell> {
     region
-        .cells()
-        .filter(|c| c[0] < g.width() && c[1] < g.height())
-        .map(|c| Cell::new(c[0], c[1]))
+        .cells_within(g.width(), g.height())
+        .map(|[x, y]| Cell::new(x, y))
         .collect()
 }
 

@@ -28,9 +28,8 @@ fn region_of(cells: &[Cell]) -> Region {
 /// The cells of `region` inside a `grid_w x grid_h` grid.
 pub(super) fn cells_of(region: &Region, grid_w: u32, grid_h: u32) -> Vec<Cell> {
     region
-        .cells()
-        .filter(|c| c[0] < grid_w && c[1] < grid_h)
-        .map(|c| Cell::new(c[0], c[1]))
+        .cells_within(grid_w, grid_h)
+        .map(|[x, y]| Cell::new(x, y))
         .collect()
 }
 

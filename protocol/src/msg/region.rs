@@ -112,6 +112,18 @@ impl Region {
             .flat_map(|s| (s.x0..=s.x1).map(move |x| [x, s.y]))
     }
 
+    /// Every cell inside a `width x height` grid, row by row: the cells of
+    /// [`Region::cells`] with `x < width` and `y < height`. Spans are clipped before
+    /// they are walked, so a span from the bus reaching `u32::MAX` costs no more than
+    /// the grid's width.
+    pub fn cells_within(&self, width: u32, height: u32) -> impl Iterator<Item = Cell> + '_ {
+        let rows = self.spans.partition_point(|s| s.y < height);
+        self.spans[..rows]
+            .iter()
+            .filter(move |s| s.x0 < width)
+            .flat_map(move |s| (s.x0..=s.x1.min(width - 1)).map(move |x| [x, s.y]))
+    }
+
     /// The union of two regions.
     pub fn union(&self, other: &Region) -> Region {
         let mut spans = self.spans.clone();
@@ -208,6 +220,35 @@ mod tests {
         assert_eq!(r.cell_count(), 5);
         assert!(r.contains([2, 1]) && r.contains([7, 1]) && !r.contains([4, 1]));
         assert!(!r.contains([0, 2]));
+    }
+
+    #[test]
+    fn cells_within_clips_spans_before_walking_them() {
+        let r = Region::from_spans(vec![
+            RowSpan {
+                y: 0,
+                x0: 2,
+                x1: u32::MAX,
+            },
+            RowSpan {
+                y: 1,
+                x0: 9,
+                x1: 12,
+            },
+            RowSpan { y: 2, x0: 0, x1: 3 },
+            RowSpan {
+                y: u32::MAX,
+                x0: 0,
+                x1: u32::MAX,
+            },
+        ]);
+        let inside: Vec<Cell> = r.cells_within(5, 2).collect();
+        assert_eq!(inside, vec![[2, 0], [3, 0], [4, 0]]);
+        assert_eq!(r.cells_within(0, 3).count(), 0);
+        // The same cells, in the same order, as filtering every cell of a small region.
+        let small = Region::from_cells([[0, 0], [4, 0], [5, 0], [1, 1], [7, 3], [2, 2]]);
+        let filtered: Vec<Cell> = small.cells().filter(|c| c[0] < 5 && c[1] < 3).collect();
+        assert_eq!(small.cells_within(5, 3).collect::<Vec<_>>(), filtered);
     }
 
     #[test]
