@@ -543,7 +543,11 @@ impl Mission {
         let peers: Vec<PeerFix> = self
             .alive()
             .filter_map(|a| a.last.as_ref())
-            .filter(|t| t.step.as_ref().is_some_and(|s| s.tick + 1 == tick))
+            .filter(|t| {
+                t.step
+                    .as_ref()
+                    .is_some_and(|s| s.tick.checked_add(1) == Some(tick))
+            })
             .map(PeerFix::of)
             .collect();
         self.open = OpenTick {

@@ -233,8 +233,9 @@ impl Mission {
         self.agents
             .values()
             .map(|a| {
-                a.final_count
-                    .unwrap_or_else(|| step_of(a).map_or(0, |s| s.messages_published + 1))
+                a.final_count.unwrap_or_else(|| {
+                    step_of(a).map_or(0, |s| s.messages_published.saturating_add(1))
+                })
             })
             .sum()
     }

@@ -11,6 +11,11 @@ use protocol::msg::{
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
+/// The longest tick a clock may ask an agent to fly, simulated seconds: a tick is
+/// flown in sub-steps, so a clock from the bus with a huge step would hold the agent
+/// for as long (the coordinator's ticks are 0.25 to 5 s).
+pub(super) const MAX_STEP_S: f64 = 60.0;
+
 /// What the agent has received and not yet applied, kept apart so a tick applies it
 /// in a fixed order whatever order it arrived in.
 #[derive(Default)]
@@ -75,6 +80,19 @@ impl Inbox {
             }
             Body::Clock(c) => {
                 if let Some(step) = &c.step {
+                    if !(c.sim_time_s.is_finite()
+                        && c.sim_time_s >= 0.0
+                        && step.step_s > 0.0
+                        && step.step_s <= MAX_STEP_S)
+                    {
+                        tracing::warn!(
+                            tick = step.tick,
+                            sim_s = c.sim_time_s,
+                            step_s = step.step_s,
+                            "dropped a clock outside 0 < step <= {MAX_STEP_S} s"
+                        );
+                        return;
+                    }
                     self.clocks.insert(step.tick, (c.sim_time_s, step.clone()));
                 }
             }
@@ -166,7 +184,9 @@ fn barrier_reports(
         if *reporter == me {
             continue;
         }
-        let from = applied.get(reporter).map_or(0, |s| s + 1);
+        let Some(from) = applied.get(reporter).map_or(Some(0), |s| s.checked_add(1)) else {
+            continue;
+        };
         if from > *upto {
             continue;
         }
@@ -286,7 +306,9 @@ impl EarlyReports {
         let (t0, t1) = self.span;
         let mut candidates: Vec<(UavId, u64)> = Vec::new();
         for (r, m) in &inbox.reports {
-            let from = self.applied.get(r).map_or(0, |s| s + 1);
+            let Some(from) = self.applied.get(r).map_or(Some(0), |s| s.checked_add(1)) else {
+                continue;
+            };
             for (seq, env) in m.range(from..) {
                 if let Body::ObstacleReport(rep) = &env.body
                     && rep.sensed_sim_s > t0 + eps
@@ -535,6 +557,45 @@ mod tests {
             acks,
             records,
         }
+    }
+
+    fn clock(tick: u64, sim_s: f64, step_s: f64) -> Envelope {
+        let fleet = FleetId::new("early").unwrap();
+        let mut stamper = Stamper::new(&fleet, sender::COORDINATOR).unwrap();
+        stamper.stamp(
+            sim_s,
+            protocol::msg::Clock {
+                sim_time_s: sim_s,
+                time_factor: 1.0,
+                paused: false,
+                step: Some(Step {
+                    tick,
+                    step_s,
+                    barrier: protocol::msg::Barrier {
+                        agents: vec![0],
+                        plans: vec![],
+                        field_version: 0,
+                        reports: vec![],
+                    },
+                    peers: vec![],
+                }),
+            },
+        )
+    }
+
+    #[test]
+    fn a_clock_asking_for_an_endless_tick_is_dropped() {
+        let mut inbox = Inbox::default();
+        for (tick, sim_s, step_s) in [
+            (1, 0.0, 1e12),
+            (2, 0.0, f64::NAN),
+            (3, 0.0, -0.25),
+            (4, f64::INFINITY, 0.25),
+            (5, 1.0, 0.25),
+        ] {
+            receive(&mut inbox, &clock(tick, sim_s, step_s));
+        }
+        assert_eq!(inbox.clocks.keys().copied().collect::<Vec<_>>(), vec![5]);
     }
 
     #[test]
