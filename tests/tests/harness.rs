@@ -5,7 +5,7 @@
 //! until the first clock, so counts follow timing).
 
 use agrifleet_tests::harness::Harness;
-use agrifleet_tests::{run, scratch};
+use agrifleet_tests::{assert_mission_targets, read_report, run, scratch};
 use proptest::prelude::*;
 use std::path::Path;
 use std::time::Duration;
@@ -129,4 +129,33 @@ proptest! {
             prop_assert_eq!(&bus, &harness, "over {} (seed {}, {} UAVs)", transport, seed, count);
         }
     }
+}
+
+/// The shipped orchard with eight UAVs (starts left to the coordinator), the largest
+/// fleet an automated test flies: alleys one UAV wide, the hidden branch, the tractor.
+#[test]
+fn eight_uavs_on_the_orchard_fly_the_same_mission_through_the_harness_and_iceoryx2() {
+    let dir = scratch("harness-orchard8");
+    let text: String = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .text
+        .lines()
+        .filter(|l| !l.starts_with("starts = "))
+        .map(|l| if l == "count = 3" { "count = 8" } else { l })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(text.contains("count = 8"), "the orchard's fleet line moved");
+    let file = dir.path().join("orchard8.toml");
+    std::fs::write(&file, &text).expect("writes the scenario");
+    let scenario = scenarios::Scenario::load(&file).expect("the scenario loads");
+    let harness = Harness::new(&scenario)
+        .and_then(Harness::fly)
+        .expect("the harness flies");
+    assert_eq!(harness.per_uav.len(), 8);
+    let bus = fly_up(dir.path(), &file, "iceoryx2");
+    assert_mission_targets(&read_report(&dir.path().join("iceoryx2.json")));
+    assert_eq!(
+        outcome(bus),
+        outcome(serde_json::to_value(&harness).expect("serialises"))
+    );
 }
