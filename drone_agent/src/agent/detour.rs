@@ -2,6 +2,28 @@
 //! trajectory around blocked arcs.
 
 use super::*;
+use crate::idstar::Detour;
+
+/// Where a detour leaves the trajectory, and what ID* is asked.
+struct DetourStart {
+    /// The UAV's progress along the trajectory, metres.
+    s_now: f64,
+    /// Where the detour leaves it, metres (`s_now` when it starts at the UAV).
+    s_a: f64,
+    /// The UAV hovers (it yaws in place onto the detour).
+    hovering: bool,
+    query: DetourQuery,
+}
+
+/// What became of a planned detour.
+enum Spliced {
+    /// No trajectory to splice it into.
+    NoPlan,
+    /// Flown in time it would meet a moving obstacle: not flown.
+    MeetsMovingObstacle,
+    /// Flown from now on; a further blocked part of the route beyond it, if any.
+    Flown { next_block: Option<(f64, f64)> },
+}
 
 impl SampleIndex {
     pub(super) fn new(t: &Trajectory, step: f64, bucket_m: f64) -> Self {
@@ -238,9 +260,60 @@ impl Agent {
         depth: usize,
     ) {
         self.sync_moving();
-        let Some(plan) = self.plan.as_ref() else {
+        let Some(start) = self.detour_start(block) else {
             return;
         };
+        self.calls += 1;
+        let request = ReplanRequest {
+            uav: self.config.uav,
+            call: self.calls,
+            time_s: self.time_s,
+            params: self.planner.params().clone(),
+            energy: self.planner.energy().clone(),
+            map: self.planner.snapshot(),
+            query: start.query.clone(),
+        };
+        let (outcome, stats) = std::sync::Arc::make_mut(&mut self.planner).plan(&request.query);
+        let next_block = match &outcome {
+            ReplanOutcome::Planned(detour) => match self.splice(detour, &start, why, out) {
+                Spliced::NoPlan => return,
+                Spliced::MeetsMovingObstacle => {
+                    out.push(AgentOutput::Replanned(Box::new(ReplanRecord {
+                        request,
+                        outcome,
+                        stats,
+                    })));
+                    self.give_way(block, "detour meets a moving obstacle", out);
+                    return;
+                }
+                Spliced::Flown { next_block } => next_block,
+            },
+            ReplanOutcome::Unsafe(reason) => {
+                tracing::debug!(uav = self.config.uav, t = self.time_s, at = ?self.uav.position, ?reason, "no safe detour");
+                if let Some(p) = self.plan.as_mut() {
+                    p.pending_block = Some(block);
+                }
+                self.timers.unsafe_try_s = self.time_s;
+                self.set_state(AgentState::Unsafe, why, out);
+                None
+            }
+        };
+        out.push(AgentOutput::Replanned(Box::new(ReplanRecord {
+            request,
+            outcome,
+            stats,
+        })));
+        if let Some(b) = next_block
+            && depth < 8
+        {
+            self.replan_depth(b, "further obstacle on the route", out, depth + 1);
+        }
+    }
+
+    /// Where a detour around `block` leaves the trajectory (a lead-in before the
+    /// block, or where the UAV is), and the query for ID*; `None` without a plan.
+    fn detour_start(&self, block: (f64, f64)) -> Option<DetourStart> {
+        let plan = self.plan.as_ref()?;
         let traj_len = plan.trajectory.length();
         let s_now = self.uav.progress_m.min(traj_len);
         let cfg = &self.config;
@@ -284,95 +357,73 @@ impl Agent {
         }
         // Rejoin beyond the blocked part, leaving room to turn back onto the route.
         let candidates = self.rejoin_candidates((block.1 + vt + r_design).min(traj_len));
-        let query = DetourQuery {
-            position,
-            heading,
-            lead,
-            candidates,
+        Some(DetourStart {
+            s_now,
+            s_a,
+            hovering,
+            query: DetourQuery {
+                position,
+                heading,
+                lead,
+                candidates,
+            },
+        })
+    }
+
+    /// Splices `detour` into the trajectory in place of the arc from `start.s_a` to its
+    /// rejoin point and flies on, unless flown in time it meets a moving obstacle.
+    fn splice(
+        &mut self,
+        detour: &Detour,
+        start: &DetourStart,
+        why: &str,
+        out: &mut Vec<AgentOutput>,
+    ) -> Spliced {
+        let Some(plan) = self.plan.as_ref() else {
+            return Spliced::NoPlan;
         };
-        self.calls += 1;
-        let request = ReplanRequest {
-            uav: self.config.uav,
-            call: self.calls,
-            time_s: self.time_s,
-            params: self.planner.params().clone(),
-            energy: self.planner.energy().clone(),
-            map: self.planner.snapshot(),
-            query,
+        let cell = self.known.cell_size();
+        let cand = start.query.candidates[detour.candidate];
+        let head = plan.trajectory.slice(start.s_now, start.s_a);
+        let rest = plan.trajectory.suffix(cand.route_s);
+        let d0 = head.length();
+        let d1 = d0 + detour.smoothed.trajectory.length();
+        let traj = head.concat(&detour.smoothed.trajectory).concat(&rest);
+        let version = plan.version;
+        let rejoin = Rejoin {
+            route_s: d1,
+            ..cand
         };
-        let (outcome, stats) = std::sync::Arc::make_mut(&mut self.planner).plan(&request.query);
-        let mut next_block = None;
-        match &outcome {
-            ReplanOutcome::Planned(detour) => {
-                let Some(plan) = self.plan.as_ref() else {
-                    return;
-                };
-                let cand = request.query.candidates[detour.candidate];
-                let head = plan.trajectory.slice(s_now, s_a);
-                let rest = plan.trajectory.suffix(cand.route_s);
-                let d0 = head.length();
-                let d1 = d0 + detour.smoothed.trajectory.length();
-                let traj = head.concat(&detour.smoothed.trajectory).concat(&rest);
-                let version = plan.version;
-                let rejoin = Rejoin {
-                    route_s: d1,
-                    ..cand
-                };
-                // The planner keeps the detour clear of where moving obstacles will be
-                // over the horizon, not of when: flown in time, a detour that turns
-                // back in an alley can still meet the peer coming down it. Such a
-                // detour is not flown: the UAV escapes (a timed search) or holds.
-                if let Some(Conflict {
-                    tau_s: tau,
-                    distance_m: d,
-                    threat: source,
-                    ..
-                }) = self.detour_conflict(&traj, hovering && d0 <= 1e-9)
-                {
-                    tracing::info!(uav = self.config.uav, t = self.time_s, obstacle = ?source, in_s = tau, predicted_m = d, "detour meets a moving obstacle");
-                    out.push(AgentOutput::Replanned(Box::new(ReplanRecord {
-                        request,
-                        outcome,
-                        stats,
-                    })));
-                    self.give_way(block, "detour meets a moving obstacle", out);
-                    return;
-                }
-                self.install(version, traj, Some(((d0, d1), rejoin)));
-                self.uav.restart_progress();
-                if hovering
-                    && d0 <= 1e-9
-                    && let Some(p) = self.plan.as_ref()
-                {
-                    let t = &p.trajectory;
-                    self.uav
-                        .yaw_to(t.sample((0.5 * cell).min(t.length())).heading);
-                }
-                if d0 <= 1e-9 {
-                    self.set_state(AgentState::Replanning, why, out);
-                } else {
-                    self.set_state(AgentState::Flying, why, out);
-                }
-                next_block = self.scan_blocked(d1);
-            }
-            ReplanOutcome::Unsafe(reason) => {
-                tracing::debug!(uav = self.config.uav, t = self.time_s, at = ?self.uav.position, ?reason, "no safe detour");
-                if let Some(p) = self.plan.as_mut() {
-                    p.pending_block = Some(block);
-                }
-                self.timers.unsafe_try_s = self.time_s;
-                self.set_state(AgentState::Unsafe, why, out);
-            }
-        }
-        out.push(AgentOutput::Replanned(Box::new(ReplanRecord {
-            request,
-            outcome,
-            stats,
-        })));
-        if let Some(b) = next_block
-            && depth < 8
+        // The planner keeps the detour clear of where moving obstacles will be over
+        // the horizon, not of when: flown in time, a detour that turns back in an
+        // alley can still meet the peer coming down it. Such a detour is not flown:
+        // the UAV escapes (a timed search) or holds.
+        if let Some(Conflict {
+            tau_s: tau,
+            distance_m: d,
+            threat: source,
+        }) = self.detour_conflict(&traj, start.hovering && d0 <= 1e-9)
         {
-            self.replan_depth(b, "further obstacle on the route", out, depth + 1);
+            tracing::info!(uav = self.config.uav, t = self.time_s, obstacle = ?source, in_s = tau, predicted_m = d, "detour meets a moving obstacle");
+            return Spliced::MeetsMovingObstacle;
+        }
+        self.install(version, traj, Some(((d0, d1), rejoin)));
+        self.uav.restart_progress();
+        if start.hovering
+            && d0 <= 1e-9
+            && let Some(p) = self.plan.as_ref()
+        {
+            let t = &p.trajectory;
+            self.uav
+                .yaw_to(t.sample((0.5 * cell).min(t.length())).heading);
+        }
+        if d0 <= 1e-9 {
+            self.set_state(AgentState::Replanning, why, out);
+        } else {
+            self.set_state(AgentState::Flying, why, out);
+        }
+        Spliced::Flown {
+            next_block: self.scan_blocked(d1),
         }
     }
 }
