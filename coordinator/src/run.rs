@@ -3,13 +3,13 @@
 //! the wall clock (pacing, timeouts, liveliness) and the report file
 //! (docs/RUNTIME.md).
 
-use crate::mission::{Background, Input, Mission, MissionError, Outputs, RunFigures};
 pub use crate::mission::{
     CLEANUP_AFTER_DONE_S, EGA_FLEET_PLANNER, EGA_REMAINDER_PLANNER, GLOBAL_REPLAN_INTERVAL_S,
     MissionReport, RemainderCall, STUCK_UNSAFE_S, UavReport,
 };
+use crate::mission::{Host, Input, Mission, MissionError, Outputs, RunFigures};
 use protocol::log::{Recorder, RecorderHandle, RecorderOptions};
-use protocol::msg::{Body, MessageRef, MissionPhase, MissionStatus, ScenarioText, UavId};
+use protocol::msg::{Body, MissionPhase, MissionStatus, ScenarioText, UavId};
 use protocol::topic::{self, FleetId, sender};
 use protocol::transport::{LivelinessEvent, LivelinessWatch, Outbox, Subscription, Transport};
 use std::collections::BTreeMap;
@@ -76,9 +76,9 @@ pub enum RunError {
     /// The bus or the log failed.
     #[error("transport: {0}")]
     Transport(#[from] protocol::Error),
-    /// Planning failed (e.g. a start inside an obstacle).
-    #[error("planning: {0}")]
-    Plan(#[from] crate::error::PlanError),
+    /// The mission failed: planning (e.g. a start inside an obstacle) or publishing.
+    #[error(transparent)]
+    Mission(#[from] MissionError),
     /// Agents did not show up.
     #[error("timed out after {0:?} waiting for {1}")]
     Timeout(Duration, String),
@@ -90,22 +90,9 @@ pub enum RunError {
         /// What failed.
         detail: String,
     },
-    /// A call out of order into the mission (a bug).
-    #[error("mission: {0}")]
-    Mission(String),
     /// Asked to stop (signal).
     #[error("stopped")]
     Stopped,
-}
-
-impl From<MissionError> for RunError {
-    fn from(e: MissionError) -> Self {
-        match e {
-            MissionError::Transport(e) => RunError::Transport(e),
-            MissionError::Plan(e) => RunError::Plan(e),
-            stage @ MissionError::Stage { .. } => RunError::Mission(stage.to_string()),
-        }
-    }
 }
 
 /// Runs one mission to its end and returns the report (also written to
@@ -141,7 +128,10 @@ pub fn run(
     )?;
     bus.wait_for_hellos(&mut mission, &mut out, cfg, stop)?;
     let wall_start = Instant::now();
-    mission.start(&mut Sink(&mut out))?;
+    let host = Process {
+        started: Instant::now(),
+    };
+    mission.start(&mut Sink(&mut out), &host)?;
     let mut last_progress_log = Instant::now();
     // Wall time of the first tick: tick k is released no earlier than its
     // simulated start / time factor after it.
@@ -156,7 +146,7 @@ pub fn run(
         pace_to(&mut pace, t0, cfg.time_factor, stop)?;
         out.send(t0, clock)?;
         bus.fly_tick(&mut mission, cfg, stop)?;
-        mission.end_tick(&mut Sink(&mut out), &mut LowPriority)?;
+        mission.end_tick(&mut Sink(&mut out), &host)?;
         if last_progress_log.elapsed() >= Duration::from_secs(5) {
             last_progress_log = Instant::now();
             let p = mission.progress();
@@ -221,12 +211,19 @@ impl Outputs for Sink<'_> {
     }
 }
 
-/// Remainder replans run on a thread at the lowest priority.
-struct LowPriority;
+/// Remainder replans run on a thread at the lowest priority; planning calls are
+/// timed by the monotonic clock.
+struct Process {
+    started: Instant,
+}
 
-impl Background for LowPriority {
-    fn run<T: Send>(&mut self, name: &str, job: impl FnOnce() -> T + Send) -> T {
+impl Host for Process {
+    fn run_background<T: Send>(&self, name: &str, job: impl FnOnce() -> T + Send) -> T {
         protocol::sched::in_background(name, job)
+    }
+
+    fn wall_s(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
     }
 }
 
@@ -288,15 +285,7 @@ impl Bus {
             tracing::warn!("dropped an undecodable message on {}", d.topic);
             return Ok(None);
         };
-        Ok(match env.body {
-            Body::AgentHello(h) => Some(Input::Hello(h)),
-            Body::Telemetry(t) => Some(Input::Telemetry(t)),
-            Body::ObstacleReport(report) => Some(Input::ObstacleReport {
-                msg: MessageRef::to(&env.header),
-                report,
-            }),
-            _ => None,
-        })
+        Ok(Input::from_envelope(env))
     }
 
     /// UAVs whose liveliness token vanished since the last call.

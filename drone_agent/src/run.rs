@@ -50,40 +50,18 @@ pub enum RunError {
     /// The bus failed.
     #[error("transport: {0}")]
     Transport(#[from] protocol::Error),
-    /// The agent refused its configuration or plan.
-    #[error("agent: {0}")]
-    Agent(#[from] crate::AgentError),
-    /// The scenario has no such UAV.
-    #[error("uav {uav} is not in the scenario's fleet of {count}")]
-    NoSuchUav {
-        /// Asked for.
-        uav: UavId,
-        /// Fleet size.
-        count: usize,
-    },
+    /// The agent failed: its configuration, plan or UAV id, or publishing what it did.
+    #[error(transparent)]
+    Node(#[from] NodeError),
     /// Nothing arrived in time.
     #[error("timed out after {0:?} waiting for {1}")]
     Timeout(Duration, String),
     /// The coordinator's liveliness token vanished mid-mission.
     #[error("the coordinator vanished at sim time {0:.2} s")]
     CoordinatorLost(f64),
-    /// The loop drove the node out of order (a bug).
-    #[error("agent node: {0}")]
-    Node(String),
     /// Asked to stop (signal).
     #[error("stopped")]
     Stopped,
-}
-
-impl From<NodeError> for RunError {
-    fn from(e: NodeError) -> Self {
-        match e {
-            NodeError::Transport(e) => RunError::Transport(e),
-            NodeError::Agent(e) => RunError::Agent(e),
-            NodeError::NoSuchUav { uav, count } => RunError::NoSuchUav { uav, count },
-            e @ NodeError::NotReady(_) => RunError::Node(e.to_string()),
-        }
-    }
 }
 
 /// The agent's messages go to the bus.
@@ -150,7 +128,7 @@ pub fn run(
     let me = cfg.uav;
     let count = cfg.scenario.fleet().starts.len();
     if me as usize >= count {
-        return Err(RunError::NoSuchUav { uav: me, count });
+        return Err(NodeError::NoSuchUav { uav: me, count }.into());
     }
     let fleet = &cfg.fleet;
     let name = sender::uav(me);
@@ -208,7 +186,9 @@ pub fn run(
         }
     }
     tracing::info!(uav = me, "coordinator found; saying hello");
-    let mut node = AgentNode::new(&cfg.scenario, me, fleet, cfg.sub_step_s)?;
+    let started = Instant::now();
+    let mut node = AgentNode::new(&cfg.scenario, me, fleet, cfg.sub_step_s)?
+        .with_wall_clock(move || started.elapsed().as_secs_f64());
     let mut last_hello: Option<Instant> = None;
     loop {
         if stop.load(Ordering::Relaxed) {

@@ -12,7 +12,7 @@
 use coordinator::mission::{Inline, Input, Mission, MissionError, MissionReport, RunFigures};
 use drone_agent::node::{AgentNode, NodeError};
 use drone_agent::run::AgentRunConfig;
-use protocol::msg::{Body, Envelope, MessageRef, Stamper};
+use protocol::msg::{Body, Envelope, Stamper};
 use protocol::topic::{FleetId, sender};
 
 /// What stops the harness.
@@ -70,7 +70,7 @@ impl Harness {
         }
         self.deliver_to_mission(&hellos)?;
         let mut out = Vec::new();
-        self.mission.start(&mut out)?;
+        self.mission.start(&mut out, &Inline)?;
         self.deliver_to_agents(out)?;
         while let Some((t0, clock)) = self.mission.begin_tick()? {
             self.deliver_to_agents(vec![(t0, Body::Clock(clock))])?;
@@ -85,7 +85,7 @@ impl Harness {
                 return Err(HarnessError::Stuck(tick, self.mission.stragglers()));
             }
             let mut out = Vec::new();
-            self.mission.end_tick(&mut out, &mut Inline)?;
+            self.mission.end_tick(&mut out, &Inline)?;
             self.deliver_to_agents(out)?;
             if self.mission.is_over() {
                 break;
@@ -144,16 +144,9 @@ impl Harness {
     fn deliver_to_mission(&mut self, sent: &[Envelope]) -> Result<(), HarnessError> {
         for env in sent {
             let env = protocol::codec::decode(&protocol::codec::encode(env)?)?;
-            let input = match env.body {
-                Body::AgentHello(h) => Input::Hello(h),
-                Body::Telemetry(t) => Input::Telemetry(t),
-                Body::ObstacleReport(report) => Input::ObstacleReport {
-                    msg: MessageRef::to(&env.header),
-                    report,
-                },
-                _ => continue,
-            };
-            self.mission.handle(input);
+            if let Some(input) = Input::from_envelope(env) {
+                self.mission.handle(input);
+            }
         }
         Ok(())
     }

@@ -35,12 +35,11 @@ use crate::replan::{FieldChange, affected_uavs, replan_remainder};
 use field_model::dynamic::DynamicField;
 use field_model::{Cell, Grid, Point};
 use protocol::msg::{
-    AgentHello, Barrier, Body, Clock, FieldUpdate, FlightState, MessageRef, MissionPhase,
+    AgentHello, Barrier, Body, Clock, Envelope, FieldUpdate, FlightState, MessageRef, MissionPhase,
     MissionStatus, MissionSummary, ObstacleMotion, ObstacleReport, PeerFix, PlanReason, Step,
     Telemetry, UavId,
 };
 use std::collections::{BTreeMap, BTreeSet};
-use std::time::Instant;
 
 /// Shortest simulated time between two global replans of one UAV, seconds.
 pub const GLOBAL_REPLAN_INTERVAL_S: f64 = 5.0;
@@ -70,21 +69,30 @@ impl Outputs for Vec<(f64, Body)> {
     }
 }
 
-/// Where a remainder replan runs. The coordinator process runs it on a thread at the
-/// lowest priority (it only holds up the next tick, while agents applying a sensed
-/// obstacle meanwhile must not queue behind it for a core); [`Inline`] runs it here.
-pub trait Background {
+/// What the process around the mission provides: where a remainder replan runs, and
+/// the wall clock that times planning calls for their records (informative figures,
+/// not part of what must reproduce). The coordinator process runs replans on a
+/// thread at the lowest priority (they only hold up the next tick, while agents
+/// applying a sensed obstacle meanwhile must not queue behind them for a core);
+/// [`Inline`] runs them here and reads no clock.
+pub trait Host: Sync {
     /// Runs `job` to its end and returns its result.
-    fn run<T: Send>(&mut self, name: &str, job: impl FnOnce() -> T + Send) -> T;
+    fn run_background<T: Send>(&self, name: &str, job: impl FnOnce() -> T + Send) -> T;
+    /// Wall seconds since some fixed instant.
+    fn wall_s(&self) -> f64;
 }
 
-/// Runs background jobs on the calling thread.
+/// Runs background jobs on the calling thread; every planning call takes 0 s.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Inline;
 
-impl Background for Inline {
-    fn run<T: Send>(&mut self, _name: &str, job: impl FnOnce() -> T + Send) -> T {
+impl Host for Inline {
+    fn run_background<T: Send>(&self, _name: &str, job: impl FnOnce() -> T + Send) -> T {
         job()
+    }
+
+    fn wall_s(&self) -> f64 {
+        0.0
     }
 }
 
@@ -123,6 +131,22 @@ pub enum Input {
     },
     /// An agent's liveliness token vanished.
     Vanished(UavId),
+}
+
+impl Input {
+    /// The input a message from the bus is, if the mission takes it (hellos,
+    /// telemetry, obstacle reports).
+    pub fn from_envelope(env: Envelope) -> Option<Input> {
+        match env.body {
+            Body::AgentHello(h) => Some(Input::Hello(h)),
+            Body::Telemetry(t) => Some(Input::Telemetry(t)),
+            Body::ObstacleReport(report) => Some(Input::ObstacleReport {
+                msg: MessageRef::to(&env.header),
+                report,
+            }),
+            _ => None,
+        }
+    }
 }
 
 /// Where a mission is.
@@ -468,17 +492,17 @@ impl Mission {
 
     /// Publishes the field map (version 0), plans every route with the EGA and
     /// publishes the plans and the running status. Call once every UAV has joined.
-    pub fn start(&mut self, out: &mut impl Outputs) -> Result<(), MissionError> {
+    pub fn start(&mut self, out: &mut impl Outputs, host: &impl Host) -> Result<(), MissionError> {
         self.expect(Stage::Joining, "start")?;
         out.send(0.0, Body::FieldMap(self.field_map()))?;
-        let t_plan = Instant::now();
+        let t_plan = host.wall_s();
         tracing::info!(
             uavs = self.input.starts.len(),
             cells = self.input.grid.len(),
             "planning every route with the EGA"
         );
         let plan = plan_fleet(&self.input, None)?;
-        self.planning_s = t_plan.elapsed().as_secs_f64();
+        self.planning_s = host.wall_s() - t_plan;
         tracing::info!(planning_s = self.planning_s, "plans ready");
         let record = records::planning_record(
             EGA_FLEET_PLANNER,
@@ -608,7 +632,7 @@ impl Mission {
     pub fn end_tick(
         &mut self,
         out: &mut impl Outputs,
-        background: &mut impl Background,
+        host: &impl Host,
     ) -> Result<(), MissionError> {
         self.expect(Stage::InTick, "end_tick")?;
         let t0 = self.tick_start_s();
@@ -620,7 +644,7 @@ impl Mission {
         replanned.extend(self.reassign_lost());
         replanned.extend(self.due_cleanups());
         for id in replanned {
-            self.replan(id, out, background)?;
+            self.replan(id, out, host)?;
         }
         let (to_cover, done_cells) = self.coverage_counts();
         if self.tick.is_multiple_of(COVERAGE_EVERY_TICKS) {
@@ -862,7 +886,7 @@ impl Mission {
         &mut self,
         id: UavId,
         out: &mut impl Outputs,
-        background: &mut impl Background,
+        host: &impl Host,
     ) -> Result<(), MissionError> {
         let Some(position) = self.agents.get(&id).and_then(AgentView::position) else {
             return Ok(());
@@ -876,10 +900,10 @@ impl Mission {
             .collect();
         let (input, plan, call_id) = (&self.input, self.plan(), self.calls);
         // The record's encoding runs with the replan: both only hold up the next tick.
-        let replanned = background.run("ega-replan", || {
-            let t_call = Instant::now();
+        let replanned = host.run_background("ega-replan", || {
+            let t_call = host.wall_s();
             let result = replan_remainder(input, plan, id as usize, position, &done_cells);
-            let duration_s = t_call.elapsed().as_secs_f64();
+            let duration_s = host.wall_s() - t_call;
             result.map(|new_plan| {
                 let call = RemainderCall {
                     input: input.clone(),

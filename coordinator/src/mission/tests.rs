@@ -61,7 +61,7 @@ fn started() -> (Mission, Vec<(f64, Body)>) {
     m.handle(hello(0));
     m.handle(hello(1));
     let mut out = Vec::new();
-    m.start(&mut out).expect("start");
+    m.start(&mut out, &Inline).expect("start");
     (m, out)
 }
 
@@ -131,7 +131,7 @@ fn idle_tick(m: &mut Mission, out: &mut Vec<(f64, Body)>) {
         m.handle(telemetry(u, tick, p, FlightState::Flying, &[], None));
     }
     assert!(m.tick_complete());
-    m.end_tick(out, &mut Inline).expect("end_tick");
+    m.end_tick(out, &Inline).expect("end_tick");
 }
 
 fn plans(out: &[(f64, Body)]) -> Vec<&Plan> {
@@ -201,7 +201,7 @@ fn admits_the_expected_uavs_once_each() {
     assert!(m.all_joined());
     // Hellos once the mission runs change nothing.
     let mut out = Vec::new();
-    m.start(&mut out).expect("start");
+    m.start(&mut out, &Inline).expect("start");
     m.handle(hello(0));
     assert_eq!(m.stage(), Stage::Between);
 }
@@ -278,7 +278,7 @@ fn a_tick_closes_once_telemetry_and_every_report_it_names_are_in() {
     m.handle(report(0, 4, &[], ObstacleMotion::Static));
     assert!(m.tick_complete());
     let mut out = Vec::new();
-    m.end_tick(&mut out, &mut Inline).expect("end_tick");
+    m.end_tick(&mut out, &Inline).expect("end_tick");
     // The next clock waits for that report and relays where the UAVs ended.
     let (_, clock) = m.begin_tick().expect("stage").expect("live");
     let step = clock.step.expect("lock-step");
@@ -306,7 +306,7 @@ fn a_straggler_is_dropped_and_its_cells_go_to_the_others() {
     m.drop_stragglers();
     assert!(m.tick_complete());
     let mut out = Vec::new();
-    m.end_tick(&mut out, &mut Inline).expect("end_tick");
+    m.end_tick(&mut out, &Inline).expect("end_tick");
     let plans = plans(&out);
     assert_eq!(plans.len(), 1, "uav-0 replans with uav-1's cells");
     assert_eq!((plans[0].uav, plans[0].plan_version), (0, 2));
@@ -344,7 +344,7 @@ fn coverage_is_credited_in_uav_order_once_per_cell() {
         None,
     ));
     let mut out = Vec::new();
-    m.end_tick(&mut out, &mut Inline).expect("end_tick");
+    m.end_tick(&mut out, &Inline).expect("end_tick");
     assert_eq!(m.covered_by.get(&0), Some(&2));
     assert_eq!(m.covered_by.get(&1), Some(&1));
     assert_eq!(m.progress().covered, 3);
@@ -401,7 +401,7 @@ fn static_reports_merge_in_reporter_order_and_moving_ones_do_not() {
         m.handle(telemetry(u, 1, p, FlightState::Flying, &[], None));
     }
     let mut out = Vec::new();
-    m.end_tick(&mut out, &mut Inline).expect("end_tick");
+    m.end_tick(&mut out, &Inline).expect("end_tick");
     let updates = field_updates(&out);
     assert_eq!(updates.len(), 1);
     assert_eq!(updates[0].field_version, 1);
@@ -448,7 +448,7 @@ fn a_change_on_a_route_replans_it_at_most_once_per_interval() {
             m.handle(telemetry(u, tick, p, FlightState::Flying, &[], seq));
         }
         out.clear();
-        m.end_tick(&mut out, &mut Inline).expect("end_tick");
+        m.end_tick(&mut out, &Inline).expect("end_tick");
         if let Some(p) = plans(&out).into_iter().find(|p| p.uav == 0) {
             assert_eq!(p.plan_version, replans_at.len() as u64 + 2);
             assert!(
@@ -484,7 +484,7 @@ fn covering_every_cell_completes_the_mission() {
         let p = start_of(&m, u);
         m.handle(telemetry(u, 1, p, FlightState::Flying, &cells, None));
     }
-    m.end_tick(&mut out, &mut Inline).expect("end_tick");
+    m.end_tick(&mut out, &Inline).expect("end_tick");
     assert!(m.is_over());
     let r = finish(&mut m);
     assert_eq!(r.outcome, "completed");
@@ -533,7 +533,7 @@ fn agents_gone_mid_tick_leave_their_cells_uncovered() {
     m.handle(Input::Vanished(0));
     m.handle(Input::Vanished(1));
     assert!(m.tick_complete());
-    m.end_tick(&mut out, &mut Inline).expect("end_tick");
+    m.end_tick(&mut out, &Inline).expect("end_tick");
     assert!(m.is_over());
     let r = finish(&mut m);
     let failure = r.failure.unwrap_or_default();
@@ -550,7 +550,7 @@ fn the_last_telemetry_after_the_end_gives_the_final_counts() {
         let p = start_of(&m, u);
         m.handle(telemetry(u, 1, p, FlightState::Done, &cells, None));
     }
-    m.end_tick(&mut out, &mut Inline).expect("end_tick");
+    m.end_tick(&mut out, &Inline).expect("end_tick");
     m.finish(&mut out, 0, 0.0).expect("finish");
     assert_eq!(m.awaiting_last(), vec![0, 1]);
     let Input::Telemetry(mut last) = telemetry(0, 1, start_of(&m, 0), FlightState::Done, &[], None)

@@ -9,7 +9,6 @@ use protocol::msg::{
     Body, Envelope, FieldUpdate, MessageRef, MissionPhase, Plan, ReportApplied, Step, UavId,
 };
 use std::collections::{BTreeMap, BTreeSet};
-use std::time::Instant;
 
 /// The longest tick a clock may ask an agent to fly, simulated seconds: a tick is
 /// flown in sub-steps, so a clock from the bus with a huge step would hold the agent
@@ -292,11 +291,13 @@ impl EarlyReports {
     }
 
     /// Applies, in barrier order, every report received from the tick just flown.
+    /// `wall` (seconds) only times the debug lines.
     pub(super) fn apply(
         &mut self,
         agent: &mut Agent,
         inbox: &mut Inbox,
         out: &mut Out<'_>,
+        wall: &dyn Fn() -> f64,
     ) -> Result<(), NodeError> {
         if self.tick == 0 {
             return Ok(());
@@ -337,15 +338,15 @@ impl EarlyReports {
                 }
             }
             if self.snapshot.is_none() && !self.out_of_order && self.may_be_preceded(me, r, inbox) {
-                let began = Instant::now();
+                let began = wall();
                 self.snapshot = Some((Box::new(agent.clone()), self.applied.clone()));
                 tracing::debug!(
                     uav = me,
-                    snapshot_ms = began.elapsed().as_secs_f64() * 1e3,
+                    snapshot_ms = (wall() - began) * 1e3,
                     "snapshot before an early application"
                 );
             }
-            let began = Instant::now();
+            let began = wall();
             let outs = agent.handle(AgentInput::Report(report));
             let replanned = outs.iter().any(|o| matches!(o, AgentOutput::Replanned(_)));
             tracing::debug!(
@@ -353,7 +354,7 @@ impl EarlyReports {
                 reporter = r,
                 seq,
                 replanned,
-                apply_ms = began.elapsed().as_secs_f64() * 1e3,
+                apply_ms = (wall() - began) * 1e3,
                 "applied a report while waiting"
             );
             if self.snapshot.is_some() {
@@ -525,7 +526,9 @@ mod tests {
             if !early_too {
                 continue;
             }
-            early.apply(&mut agent, &mut inbox, &mut out).unwrap();
+            early
+                .apply(&mut agent, &mut inbox, &mut out, &|| 0.0)
+                .unwrap();
         }
         let step = Step {
             tick: 2,

@@ -1,8 +1,9 @@
 //! One agent process without its bus: an [`Agent`] with its flight simulation, what
 //! it has received and not applied yet, and the order it applies it in. The process
 //! loop (`run::run`) and the single-process fleet harness feed it bytes from the bus
-//! ([`AgentNode::accept`]) and publish what it stamps ([`Wire`]); it reads no clock
-//! and touches no bus.
+//! ([`AgentNode::accept`]) and publish what it stamps ([`Wire`]). It touches no bus
+//! and reads no clock of its own: the process loop hands it one
+//! ([`AgentNode::with_wall_clock`]) that only times its debug lines.
 //!
 //! A tick, as docs/RUNTIME.md describes it: the coordinator's clock names what the
 //! barrier needs ([`AgentNode::barrier_missing`]); peers' reports of the tick just
@@ -124,6 +125,8 @@ pub struct AgentNode {
     next_tick: u64,
     sim_s: f64,
     ticks: u64,
+    /// Wall seconds, for the timings of debug lines only (0 unless given).
+    wall: Box<dyn Fn() -> f64 + Send>,
 }
 
 impl AgentNode {
@@ -178,7 +181,15 @@ impl AgentNode {
             next_tick: 1,
             sim_s: 0.0,
             ticks: 0,
+            wall: Box::new(|| 0.0),
         })
+    }
+
+    /// Times the debug lines of early report applications (snapshot and apply
+    /// milliseconds) with `wall`, in seconds; nothing else reads it.
+    pub fn with_wall_clock(mut self, wall: impl Fn() -> f64 + Send + 'static) -> Self {
+        self.wall = Box::new(wall);
+        self
     }
 
     /// The UAV.
@@ -264,7 +275,8 @@ impl AgentNode {
     /// flown (docs/RUNTIME.md).
     pub fn apply_early(&mut self, wire: &mut dyn Wire) -> Result<(), NodeError> {
         let mut out = Self::out(&mut self.stamper, wire);
-        self.early.apply(&mut self.agent, &mut self.inbox, &mut out)
+        self.early
+            .apply(&mut self.agent, &mut self.inbox, &mut out, &*self.wall)
     }
 
     /// Flies the next tick: applies its barrier in a fixed order (reports by reporter
