@@ -52,7 +52,7 @@
 //!   the lattice does not follow, may not be found at all.
 //!
 //! `tests/search.rs` checks it against an exact tangent-graph optimum on random small
-//! fields (the figures are in docs/BENCHMARKS.md).
+//! fields (the figure is in docs/BENCHMARKS.md, "Grid search").
 
 use super::clearance::{ClearanceMap, point_is_clear, segment_is_clear};
 use super::taut::{all_corner_discs, string_pull, tighten, wrap_corners};
