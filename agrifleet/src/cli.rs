@@ -171,6 +171,14 @@ pub struct AgentArgs {
     /// Seconds to wait for the coordinator (and for each tick's inputs).
     #[arg(long, default_value_t = 60.0)]
     pub wait: f64,
+    /// Failsafe: seconds the agent holds once the coordinator is lost mid-mission
+    /// before it flies back to its start, lands and exits with status 3.
+    #[arg(long, default_value_t = 10.0)]
+    pub failsafe_s: f64,
+    /// The agent's own flight log (MCAP): every message it publishes, kept also when
+    /// the coordinator and its log are gone.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
 }
 
 /// `agrifleet check`.

@@ -204,14 +204,41 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
             fetch_scenario(bus.as_ref(), &fleet, wait)?
         }
     };
+    if !(args.failsafe_s.is_finite() && args.failsafe_s >= 0.0) {
+        bail!(
+            "--failsafe-s must be a number of seconds >= 0, not {}",
+            args.failsafe_s
+        );
+    }
     let mut cfg = drone_agent::run::AgentRunConfig::new(scenario, args.id, fleet);
     cfg.wait_timeout = wait;
-    let summary = drone_agent::run::run(bus, &cfg, &stop)?;
-    Ok(match summary.phase {
-        MissionPhase::Completed => ExitCode::SUCCESS,
+    cfg.failsafe = Duration::from_secs_f64(args.failsafe_s);
+    cfg.log = args.log.clone();
+    let summary = drone_agent::run::run(bus.clone(), &cfg, &stop)?;
+    Ok(match (summary.failsafe, summary.phase) {
+        (Some(drone_agent::run::Failsafe::Landed { home }), _) => {
+            // The bus is left open for the process exit to end: a graceful zenoh close
+            // waits for a router that may be frozen (seconds), and a landed UAV whose
+            // coordinator is gone has nothing more to say on it.
+            std::mem::forget(bus);
+            eprintln!(
+                "uav-{}: the coordinator was lost; failsafe landed {}",
+                args.id,
+                if home {
+                    "at its start"
+                } else {
+                    "short of its start"
+                }
+            );
+            ExitCode::from(FAILSAFE_EXIT)
+        }
+        (_, MissionPhase::Completed) => ExitCode::SUCCESS,
         _ => ExitCode::FAILURE,
     })
 }
+
+/// An agent's exit status after its failsafe landed it (the coordinator was lost).
+pub const FAILSAFE_EXIT: u8 = 3;
 
 /// Waits for the scenario text the coordinator publishes while it waits for agents.
 fn fetch_scenario(bus: &dyn Transport, fleet: &FleetId, wait: Duration) -> Result<Scenario> {

@@ -246,6 +246,24 @@ pub struct UavFigures {
     pub stop_turns: u64,
     /// Largest heading change per cell length, radians.
     pub max_turn_rad: f64,
+    /// Its failsafe, step by step, if it lost the coordinator.
+    pub failsafe: Vec<FailsafeStep>,
+}
+
+/// One step of a UAV's failsafe: the first telemetry in a new failsafe state, or the
+/// first after it resumed.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct FailsafeStep {
+    /// `Holding`, `Returning`, `Landed`, or the state it resumed in.
+    pub state: String,
+    /// Simulated time, seconds.
+    pub sim_s: f64,
+    /// Wall seconds since the log's first message.
+    pub wall_s: f64,
+    /// Where, metres.
+    pub position: [f64; 2],
+    /// How far from its start (from its hello), metres.
+    pub from_start_m: Option<f64>,
 }
 
 /// Replans of the whole fleet.
@@ -508,6 +526,7 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
     let mut uavs: BTreeMap<UavId, UavFigures> = BTreeMap::new();
     let mut planners: BTreeMap<String, PlannerCount> = BTreeMap::new();
     let mut last_coverage = None;
+    let mut starts: BTreeMap<UavId, [f64; 2]> = BTreeMap::new();
     let (mut sim0, mut sim1) = (f64::INFINITY, f64::NEG_INFINITY);
     let (mut wall0, mut wall1) = (u64::MAX, 0u64);
     for m in &log.messages {
@@ -526,7 +545,29 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
             Body::Telemetry(t) => {
                 let u = uavs.entry(t.uav).or_default();
                 u.telemetry_messages += 1;
-                last_telemetry.insert(t.uav, t);
+                let before = last_telemetry.insert(t.uav, t).map(|p| p.state);
+                let failsafe = |s: FlightState| {
+                    matches!(
+                        s,
+                        FlightState::Holding | FlightState::Returning | FlightState::Landed
+                    )
+                };
+                if before != Some(t.state) && (failsafe(t.state) || before.is_some_and(failsafe)) {
+                    u.failsafe.push(FailsafeStep {
+                        state: state_name(t.state),
+                        sim_s: h.sim_time_s,
+                        wall_s: h.wall_time_ns as f64,
+                        position: t.position,
+                        from_start_m: starts
+                            .get(&t.uav)
+                            .map(|s: &[f64; 2]| (t.position[0] - s[0]).hypot(t.position[1] - s[1])),
+                    });
+                }
+            }
+            Body::AgentHello(hello) => {
+                if let Some(p) = hello.position {
+                    starts.insert(hello.uav, p);
+                }
             }
             Body::Plan(p) => {
                 let u = uavs.entry(p.uav).or_default();
@@ -608,6 +649,9 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
     }
     for (id, u) in uavs.iter_mut() {
         u.uav = *id;
+        for f in &mut u.failsafe {
+            f.wall_s = (f.wall_s - wall0 as f64) / 1e9;
+        }
         if let Some(t) = last_telemetry.get(id) {
             u.final_state = state_name(t.state);
             u.final_position = Some(t.position);
@@ -873,6 +917,25 @@ pub fn to_text(r: &Inspection) -> String {
                 .map_or("-".to_string(), |c| format!("{c:.2}")),
             u.telemetry_messages
         );
+    }
+    if r.uavs.iter().any(|u| !u.failsafe.is_empty()) {
+        s.push_str("\nfailsafe (the coordinator was lost)\n");
+        for u in &r.uavs {
+            for f in &u.failsafe {
+                let _ = writeln!(
+                    s,
+                    "  uav-{:<3} {:<10} sim {:>8.2} s  wall +{:>7.2} s  at ({:.1}, {:.1}){}",
+                    u.uav,
+                    f.state,
+                    f.sim_s,
+                    f.wall_s,
+                    f.position[0],
+                    f.position[1],
+                    f.from_start_m
+                        .map_or(String::new(), |d| format!("  {d:.1} m from its start"))
+                );
+            }
+        }
     }
     s.push('\n');
     let width = r

@@ -41,6 +41,9 @@ pub struct CoordinatorRunConfig {
     pub drain_timeout: Duration,
     /// Transport name for the report ("zenoh", "iceoryx2", ...).
     pub transport_name: String,
+    /// How long an agent whose liveliness vanished mid-tick may take to come back
+    /// before it counts as lost and its cells go to the others. Default 2 s.
+    pub rejoin_grace: Duration,
 }
 
 impl CoordinatorRunConfig {
@@ -58,6 +61,7 @@ impl CoordinatorRunConfig {
             wait_timeout: Duration::from_secs(60),
             drain_timeout: Duration::from_secs(10),
             transport_name: String::new(),
+            rejoin_grace: Duration::from_secs(2),
         }
     }
 }
@@ -114,7 +118,7 @@ pub fn run(
         )?),
         None => None,
     };
-    let bus = Bus::open(transport, fleet, scenario.fleet().count)?;
+    let mut bus = Bus::open(transport, fleet, scenario.fleet().count)?;
     let mut out = bus.outbox()?;
     let _token = bus
         .transport
@@ -145,7 +149,7 @@ pub fn run(
         };
         pace_to(&mut pace, t0, cfg.time_factor, stop)?;
         out.send(t0, clock)?;
-        bus.fly_tick(&mut mission, cfg, stop)?;
+        bus.fly_tick(&mut mission, &mut out, cfg, stop)?;
         mission.end_tick(&mut Sink(&mut out), &host)?;
         if last_progress_log.elapsed() >= Duration::from_secs(5) {
             last_progress_log = Instant::now();
@@ -234,7 +238,13 @@ struct Bus {
     fleet: FleetId,
     inputs: Subscription,
     watch: LivelinessWatch,
+    /// Agents whose liveliness vanished and since when, not yet handed to the mission
+    /// as lost: they may come back within the rejoin grace.
+    missing: BTreeMap<UavId, Instant>,
 }
+
+/// While a tick waits for stragglers, the coordinator repeats what they need this often.
+const REPEAT_PERIOD: Duration = Duration::from_secs(1);
 
 impl Bus {
     /// Subscribes to hellos, telemetry and obstacle reports and watches liveliness;
@@ -265,6 +275,7 @@ impl Bus {
             fleet: fleet.clone(),
             inputs,
             watch,
+            missing: BTreeMap::new(),
         })
     }
 
@@ -290,15 +301,72 @@ impl Bus {
 
     /// UAVs whose liveliness token vanished since the last call.
     fn vanished(&self) -> Result<Vec<UavId>, RunError> {
-        let mut gone = Vec::new();
+        Ok(self
+            .liveliness()?
+            .into_iter()
+            .filter_map(|(u, alive)| (!alive).then_some(u))
+            .collect())
+    }
+
+    /// Liveliness changes of UAVs since the last call: (uav, alive now).
+    fn liveliness(&self) -> Result<Vec<(UavId, bool)>, RunError> {
+        let mut changes = Vec::new();
         while let Some(ev) = self.watch.try_recv()? {
-            if let LivelinessEvent::Vanished(key) = ev
-                && let Some(u) = key.rsplit('/').next().and_then(sender::parse_uav)
-            {
-                gone.push(u);
+            let (key, alive) = match ev {
+                LivelinessEvent::Vanished(key) => (key, false),
+                LivelinessEvent::Appeared(key) => (key, true),
+            };
+            if let Some(u) = key.rsplit('/').next().and_then(sender::parse_uav) {
+                changes.push((u, alive));
             }
         }
-        Ok(gone)
+        Ok(changes)
+    }
+
+    /// Follows agents' liveliness during a tick: a vanished agent is handed to the
+    /// mission as lost only once the rejoin grace has passed without it coming back
+    /// (the tick waits for it meanwhile); one back in time is sent what the tick needs.
+    fn follow_liveliness(
+        &mut self,
+        mission: &mut Mission,
+        out: &mut Outbox,
+        grace: Duration,
+    ) -> Result<(), RunError> {
+        for (u, alive) in self.liveliness()? {
+            if !alive {
+                if mission.is_alive(u) && !self.missing.contains_key(&u) {
+                    tracing::warn!(
+                        uav = u,
+                        grace_s = grace.as_secs_f64(),
+                        "agent's liveliness vanished; waiting for it to come back"
+                    );
+                    self.missing.insert(u, Instant::now());
+                }
+            } else if let Some(since) = self.missing.remove(&u) {
+                tracing::info!(
+                    uav = u,
+                    after_s = since.elapsed().as_secs_f64(),
+                    "agent back"
+                );
+                mission.repeat_for_stragglers(&mut Sink(out))?;
+            } else if !mission.is_alive(u) {
+                tracing::warn!(
+                    uav = u,
+                    "a lost agent's liveliness is back; it is not re-admitted"
+                );
+            }
+        }
+        let gone: Vec<UavId> = self
+            .missing
+            .iter()
+            .filter(|(_, t)| t.elapsed() >= grace)
+            .map(|(u, _)| *u)
+            .collect();
+        for u in gone {
+            self.missing.remove(&u);
+            mission.handle(Input::Vanished(u));
+        }
+        Ok(())
     }
 
     /// Waits for every expected agent's hello, publishing the scenario twice a second
@@ -343,18 +411,23 @@ impl Bus {
     /// Feeds the mission until every live agent has closed the released tick, or
     /// drops the ones that take longer than the wait timeout.
     fn fly_tick(
-        &self,
+        &mut self,
         mission: &mut Mission,
+        out: &mut Outbox,
         cfg: &CoordinatorRunConfig,
         stop: &AtomicBool,
     ) -> Result<(), RunError> {
         let since = Instant::now();
+        let mut repeated = Instant::now();
         while !mission.tick_complete() {
             if stop.load(Ordering::Relaxed) {
                 return Err(RunError::Stopped);
             }
-            for u in self.vanished()? {
-                mission.handle(Input::Vanished(u));
+            self.follow_liveliness(mission, out, cfg.rejoin_grace)?;
+            if repeated.elapsed() >= REPEAT_PERIOD {
+                repeated = Instant::now();
+                tracing::debug!(stragglers = ?mission.stragglers(), "repeating the tick for stragglers");
+                mission.repeat_for_stragglers(&mut Sink(out))?;
             }
             if since.elapsed() > cfg.wait_timeout {
                 mission.drop_stragglers();

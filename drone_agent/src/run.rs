@@ -1,13 +1,14 @@
 //! The agent process's loop: one [`AgentNode`] fed from a [`Transport`] and driven by
 //! the coordinator's lock-step clock (docs/RUNTIME.md). It owns what the node does
-//! not: the bus, the wall clock (hello period, timeouts) and the coordinator's
-//! liveliness.
+//! not: the bus, the agent's own log, the wall clock (hello period, timeouts, the
+//! failsafe's hold and the pace of the way home) and the coordinator's liveliness.
 
 use crate::node::{AgentNode, NodeError, Wire};
-pub use crate::node::{AgentRunSummary, IDSTAR_PLANNER};
+pub use crate::node::{AgentRunSummary, Failsafe, IDSTAR_PLANNER};
+use protocol::log::{LogOptions, LogWriter};
 use protocol::msg::{Envelope, UavId};
 use protocol::topic::{self, FleetId, sender};
-use protocol::transport::{LivelinessEvent, Subscription, Transport};
+use protocol::transport::{LivelinessEvent, LivelinessWatch, Subscription, Transport};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -28,6 +29,12 @@ pub struct AgentRunConfig {
     pub wait_timeout: Duration,
     /// How often the agent says hello until the coordinator answers. Default 0.5 s.
     pub hello_period: Duration,
+    /// How long the agent holds once the coordinator is lost mid-mission before it
+    /// flies back to its start and lands (docs/RUNTIME.md). Default 10 s.
+    pub failsafe: Duration,
+    /// The agent's own flight log: every message it publishes, as MCAP. It outlives
+    /// the coordinator's log, so it shows the failsafe (`agrifleet inspect`).
+    pub log: Option<std::path::PathBuf>,
 }
 
 impl AgentRunConfig {
@@ -40,6 +47,8 @@ impl AgentRunConfig {
             sub_step_s: 0.05,
             wait_timeout: Duration::from_secs(60),
             hello_period: Duration::from_millis(500),
+            failsafe: Duration::from_secs(10),
+            log: None,
         }
     }
 }
@@ -64,17 +73,29 @@ pub enum RunError {
     Stopped,
 }
 
-/// The agent's messages go to the bus.
+/// How often the agent's own log is flushed: a crash loses at most this much of it.
+const LOG_FLUSH: Duration = Duration::from_secs(1);
+
+/// The agent's messages go to the bus, and to its own log when it keeps one.
 struct Bus {
     transport: Arc<dyn Transport>,
     buf: Vec<u8>,
+    log: Option<(LogWriter, Instant)>,
 }
 
 impl Wire for Bus {
     fn publish(&mut self, env: &Envelope) -> Result<(), protocol::Error> {
         let topic = env.topic()?;
         protocol::codec::encode_into(env, &mut self.buf)?;
-        self.transport.publish(&topic, &self.buf)
+        self.transport.publish(&topic, &self.buf)?;
+        if let Some((log, flushed)) = self.log.as_mut() {
+            log.write_wire(topic.as_str(), &self.buf)?;
+            if flushed.elapsed() >= LOG_FLUSH {
+                log.flush()?;
+                *flushed = Instant::now();
+            }
+        }
+        Ok(())
     }
 }
 
@@ -114,16 +135,79 @@ impl Inputs {
             self.read_peers(node)?;
         }
         node.apply_early(bus)?;
+        node.answer_repeats(bus)?;
         Ok(())
     }
 }
 
-/// One agent process: runs until the coordinator ends the mission, `stop` is set, or
-/// something fails.
+/// The coordinator's liveliness as the loop follows it: when it was lost.
+struct Coordinator {
+    watch: LivelinessWatch,
+    lost_at: Option<Instant>,
+}
+
+impl Coordinator {
+    /// Hands liveliness changes to the node: lost before the mission has started
+    /// ends the agent, lost after it holds it ([`AgentNode::coordinator_lost`]).
+    fn follow(&mut self, node: &mut AgentNode, bus: &mut Bus) -> Result<(), RunError> {
+        while let Some(ev) = self.watch.try_recv()? {
+            match ev {
+                LivelinessEvent::Vanished(_) if !node.mission_started() => {
+                    return Err(RunError::CoordinatorLost(node.sim_s()));
+                }
+                LivelinessEvent::Vanished(_) => {
+                    if node.coordinator_lost(bus)? {
+                        self.lost_at = Some(Instant::now());
+                    }
+                }
+                LivelinessEvent::Appeared(_) => {
+                    if node.coordinator_back(bus)? {
+                        self.lost_at = None;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether the agent has held for `failsafe` without the coordinator.
+    fn failsafe_due(&self, failsafe: Duration) -> bool {
+        self.lost_at.is_some_and(|t| t.elapsed() >= failsafe)
+    }
+}
+
+/// One agent process: runs until the coordinator ends the mission, the failsafe has
+/// landed the UAV, `stop` is set, or something fails.
 pub fn run(
     transport: Arc<dyn Transport>,
     cfg: &AgentRunConfig,
     stop: &AtomicBool,
+) -> Result<AgentRunSummary, RunError> {
+    let log = match &cfg.log {
+        Some(path) => Some((
+            LogWriter::create(path, &cfg.fleet, &LogOptions::default())?,
+            Instant::now(),
+        )),
+        None => None,
+    };
+    let mut bus = Bus {
+        transport: transport.clone(),
+        buf: Vec::new(),
+        log,
+    };
+    let result = fly(transport, cfg, stop, &mut bus);
+    if let Some((log, _)) = bus.log.take() {
+        let stats = log.finish()?;
+        tracing::info!(messages = stats.messages_logged, "agent log written");
+    }
+    result
+}
+
+fn fly(
+    transport: Arc<dyn Transport>,
+    cfg: &AgentRunConfig,
+    stop: &AtomicBool,
+    bus: &mut Bus,
 ) -> Result<AgentRunSummary, RunError> {
     let me = cfg.uav;
     let count = cfg.scenario.fleet().starts.len();
@@ -160,10 +244,6 @@ pub fn run(
     let coordinator_key = topic::liveliness(fleet, sender::COORDINATOR)?;
     let watch = transport.watch_liveliness(&coordinator_key.as_pattern())?;
     let _token = transport.declare_token(&topic::liveliness(fleet, &name)?)?;
-    let mut bus = Bus {
-        transport: transport.clone(),
-        buf: Vec::new(),
-    };
 
     // The agent says hello only once the coordinator (and its recorder) is there, so
     // the log holds every message the agent publishes.
@@ -189,6 +269,10 @@ pub fn run(
     let started = Instant::now();
     let mut node = AgentNode::new(&cfg.scenario, me, fleet, cfg.sub_step_s)?
         .with_wall_clock(move || started.elapsed().as_secs_f64());
+    let mut coordinator = Coordinator {
+        watch,
+        lost_at: None,
+    };
     let mut last_hello: Option<Instant> = None;
     loop {
         if stop.load(Ordering::Relaxed) {
@@ -196,36 +280,41 @@ pub fn run(
         }
         // Hello until the coordinator's first tick arrives.
         if node.wants_hello() && last_hello.is_none_or(|t| t.elapsed() >= cfg.hello_period) {
-            node.hello(&mut bus, std::process::id(), hostname())?;
+            node.hello(bus, std::process::id(), hostname())?;
             last_hello = Some(Instant::now());
         }
-        while let Some(ev) = watch.try_recv()? {
-            if let LivelinessEvent::Vanished(_) = ev
-                && !node.mission_started()
-            {
-                return Err(RunError::CoordinatorLost(node.sim_s()));
-            }
+        coordinator.follow(&mut node, bus)?;
+        if coordinator.failsafe_due(cfg.failsafe) {
+            return fly_home(&mut node, bus, &inputs, stop);
         }
         // The mission ended: send the last telemetry with the message count and stop.
         if node.ended().is_some() {
-            return Ok(node.farewell(&mut bus)?);
+            return Ok(node.farewell(bus)?);
         }
         let Some(tick) = node.next_step().map(|(_, s)| s.tick) else {
             // Reports that came in while the tick was flown are applied before the
             // wait, not when the next message happens to wake the agent.
             inputs.pump(&mut node, Duration::ZERO)?;
-            inputs.apply_early(&mut node, &mut bus)?;
+            inputs.apply_early(&mut node, bus)?;
             if node.next_step().is_none() {
                 inputs.pump(&mut node, Duration::from_millis(50))?;
-                inputs.apply_early(&mut node, &mut bus)?;
+                inputs.apply_early(&mut node, bus)?;
             }
             continue;
         };
-        // Wait until the barrier is complete.
-        let since = Instant::now();
+        // Wait until the barrier is complete (not timed while the coordinator is
+        // lost: then the failsafe decides).
+        let mut since = Instant::now();
         while let Some(what) = node.barrier_missing() {
             if since.elapsed() > Duration::from_millis(10) {
                 tracing::trace!(uav = me, tick, "waiting for {what}");
+            }
+            coordinator.follow(&mut node, bus)?;
+            if coordinator.failsafe_due(cfg.failsafe) {
+                return fly_home(&mut node, bus, &inputs, stop);
+            }
+            if coordinator.lost_at.is_some() {
+                since = Instant::now();
             }
             if since.elapsed() > cfg.wait_timeout {
                 return Err(RunError::Timeout(
@@ -237,7 +326,7 @@ pub fn run(
                 return Err(RunError::Stopped);
             }
             inputs.pump(&mut node, Duration::from_millis(20))?;
-            inputs.apply_early(&mut node, &mut bus)?;
+            inputs.apply_early(&mut node, bus)?;
         }
         let waited_s = since.elapsed().as_secs_f64();
         if waited_s > 0.01 {
@@ -246,9 +335,37 @@ pub fn run(
         // No pacing here: the coordinator releases ticks at the time factor, so the
         // agent flies a tick as soon as it may and waits for the next one where it
         // applies peers' reports as they arrive.
-        node.fly_tick(&mut bus)?;
+        node.fly_tick(bus)?;
         inputs.read_peers(&mut node)?;
     }
+}
+
+/// The failsafe's way home: holding ran out, so the agent flies back to its start on
+/// its own clock, paced as the coordinator last paced the fleet, and lands.
+fn fly_home(
+    node: &mut AgentNode,
+    bus: &mut Bus,
+    inputs: &Inputs,
+    stop: &AtomicBool,
+) -> Result<AgentRunSummary, RunError> {
+    node.begin_return(bus)?;
+    let factor = node.pace().map_or(1.0, |(f, _)| f);
+    let (began, sim0) = (Instant::now(), node.sim_s());
+    while node.failsafe() == Some(Failsafe::Returning) {
+        if stop.load(Ordering::Relaxed) {
+            return Err(RunError::Stopped);
+        }
+        inputs.pump(node, Duration::ZERO)?;
+        inputs.read_peers(node)?;
+        node.fly_alone(bus)?;
+        if factor.is_finite() {
+            let due = began + Duration::from_secs_f64((node.sim_s() - sim0) / factor);
+            while let Some(left) = due.checked_duration_since(Instant::now()) {
+                inputs.pump(node, left.min(Duration::from_millis(50)))?;
+            }
+        }
+    }
+    Ok(node.farewell(bus)?)
 }
 
 fn hostname() -> String {

@@ -36,6 +36,9 @@ fn flight_state() -> impl Strategy<Value = FlightState> {
         Just(FlightState::Done),
         Just(FlightState::Unsafe),
         Just(FlightState::Failed),
+        Just(FlightState::Holding),
+        Just(FlightState::Returning),
+        Just(FlightState::Landed),
     ]
 }
 

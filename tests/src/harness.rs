@@ -10,7 +10,7 @@
 //! order once all have flown.
 
 use coordinator::mission::{Inline, Input, Mission, MissionError, MissionReport, RunFigures};
-use drone_agent::node::{AgentNode, NodeError};
+use drone_agent::node::{AgentNode, Failsafe, NodeError};
 use drone_agent::run::AgentRunConfig;
 use protocol::msg::{Body, Envelope, Stamper};
 use protocol::topic::{FleetId, sender};
@@ -64,6 +64,61 @@ impl Harness {
     /// Flies the mission to its end and returns the report (transport "harness", no
     /// log).
     pub fn fly(mut self) -> Result<MissionReport, HarnessError> {
+        self.fly_ticks(u64::MAX)?;
+        self.finish()
+    }
+
+    /// Flies `ticks` ticks (or to the end of the mission, if sooner), then loses the
+    /// coordinator for good: every agent holds, then flies home on its own clock as
+    /// its failsafe does, all of them one tick at a time in UAV order, each hearing
+    /// the others' telemetry and reports as the bus carries them. Returns what every
+    /// agent published, in order, once all have landed (or after `max_ticks` ticks of
+    /// their own).
+    pub fn fly_then_lose_coordinator(
+        mut self,
+        ticks: u64,
+        max_ticks: u64,
+    ) -> Result<Vec<Envelope>, HarnessError> {
+        self.fly_ticks(ticks)?;
+        let mut sent = Vec::new();
+        for a in &mut self.agents {
+            a.coordinator_lost(&mut sent)?;
+        }
+        for a in &mut self.agents {
+            a.begin_return(&mut sent)?;
+        }
+        for _ in 0..max_ticks {
+            if self
+                .agents
+                .iter()
+                .all(|a| !matches!(a.failsafe(), Some(Failsafe::Returning)))
+            {
+                break;
+            }
+            let mut flown = Vec::new();
+            for a in &mut self.agents {
+                a.fly_alone(&mut flown)?;
+            }
+            for env in &flown {
+                let bytes = protocol::codec::encode(env)?;
+                for a in &mut self.agents {
+                    if sender::uav(a.uav()) != env.header.sender {
+                        a.accept(&bytes);
+                    }
+                }
+            }
+            sent.extend(flown);
+        }
+        for a in &mut self.agents {
+            if matches!(a.failsafe(), Some(Failsafe::Landed { .. })) {
+                a.farewell(&mut sent)?;
+            }
+        }
+        Ok(sent)
+    }
+
+    /// Says hello, starts the mission and flies up to `ticks` ticks of it.
+    fn fly_ticks(&mut self, ticks: u64) -> Result<(), HarnessError> {
         let mut hellos = Vec::new();
         for a in &mut self.agents {
             a.hello(&mut hellos, 0, "harness".into())?;
@@ -72,7 +127,11 @@ impl Harness {
         let mut out = Vec::new();
         self.mission.start(&mut out, &Inline)?;
         self.deliver_to_agents(out)?;
-        while let Some((t0, clock)) = self.mission.begin_tick()? {
+        let mut flown_ticks = 0;
+        while flown_ticks < ticks
+            && let Some((t0, clock)) = self.mission.begin_tick()?
+        {
+            flown_ticks += 1;
             self.deliver_to_agents(vec![(t0, Body::Clock(clock))])?;
             let mut flown = Vec::new();
             for a in &mut self.agents {
@@ -91,6 +150,11 @@ impl Harness {
                 break;
             }
         }
+        Ok(())
+    }
+
+    /// Ends the mission and returns its report.
+    fn finish(mut self) -> Result<MissionReport, HarnessError> {
         let mut out = Vec::new();
         let published = self.coordinator.next_seq();
         self.mission.finish(&mut out, published, 0.0)?;

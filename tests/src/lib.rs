@@ -173,3 +173,30 @@ pub fn scratch(name: &str) -> tempfile::TempDir {
         .tempdir()
         .expect("a temp dir")
 }
+
+/// Fields that depend on wall time or on how often hellos were repeated.
+const TIMING: [&str; 6] = [
+    "wall_s",
+    "planning_s",
+    "messages_published",
+    "messages_logged",
+    "transport",
+    "log",
+];
+
+/// The report as JSON without the fields that depend on timing.
+pub fn outcome(mut report: serde_json::Value) -> serde_json::Value {
+    if let Some(m) = report.as_object_mut() {
+        for k in TIMING {
+            m.remove(k);
+        }
+    }
+    if let Some(per_uav) = report.get_mut("per_uav").and_then(|v| v.as_array_mut()) {
+        for u in per_uav {
+            if let Some(m) = u.as_object_mut() {
+                m.remove("messages_published");
+            }
+        }
+    }
+    report
+}

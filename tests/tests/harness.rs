@@ -5,7 +5,7 @@
 //! until the first clock, so counts follow timing).
 
 use agrifleet_tests::harness::Harness;
-use agrifleet_tests::{assert_mission_targets, read_report, run, scratch};
+use agrifleet_tests::{assert_mission_targets, outcome, read_report, run, scratch};
 use proptest::prelude::*;
 use std::path::Path;
 use std::time::Duration;
@@ -53,33 +53,6 @@ population = 20
 max_generations = 30
 "#
     )
-}
-
-/// Fields that depend on wall time or on how often hellos were repeated.
-const TIMING: [&str; 6] = [
-    "wall_s",
-    "planning_s",
-    "messages_published",
-    "messages_logged",
-    "transport",
-    "log",
-];
-
-/// The report as JSON without the fields that depend on timing.
-fn outcome(mut report: serde_json::Value) -> serde_json::Value {
-    if let Some(m) = report.as_object_mut() {
-        for k in TIMING {
-            m.remove(k);
-        }
-    }
-    if let Some(per_uav) = report.get_mut("per_uav").and_then(|v| v.as_array_mut()) {
-        for u in per_uav {
-            if let Some(m) = u.as_object_mut() {
-                m.remove("messages_published");
-            }
-        }
-    }
-    report
 }
 
 fn fly_up(dir: &Path, file: &Path, transport: &str) -> serde_json::Value {

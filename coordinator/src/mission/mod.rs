@@ -36,7 +36,7 @@ use field_model::dynamic::DynamicField;
 use field_model::{Cell, Grid, Point};
 use protocol::msg::{
     AgentHello, Barrier, Body, Clock, Envelope, FieldUpdate, FlightState, MessageRef, MissionPhase,
-    MissionStatus, MissionSummary, ObstacleMotion, ObstacleReport, PeerFix, PlanReason, Step,
+    MissionStatus, MissionSummary, ObstacleMotion, ObstacleReport, PeerFix, Plan, PlanReason, Step,
     Telemetry, UavId,
 };
 use std::collections::{BTreeMap, BTreeSet};
@@ -188,6 +188,10 @@ struct AgentView {
     received_report_seq: Option<u64>,
     /// Messages it published, from its last telemetry after the end.
     final_count: Option<u64>,
+    /// The last plan sent to it and when, simulated seconds: sent again when it missed it.
+    last_plan: Option<(f64, Plan)>,
+    /// Header sequence numbers of the obstacle reports received from it.
+    reports_in: BTreeSet<u64>,
 }
 
 impl AgentView {
@@ -206,6 +210,8 @@ impl AgentView {
             last_report_seq: None,
             received_report_seq: None,
             final_count: None,
+            last_plan: None,
+            reports_in: BTreeSet::new(),
         }
     }
 
@@ -238,6 +244,8 @@ struct OpenTick {
     done: BTreeSet<UavId>,
     /// Cells each agent covered during it.
     covered: BTreeMap<UavId, Vec<Cell>>,
+    /// The clock that released it, and its simulated start.
+    clock: Option<(f64, Clock)>,
 }
 
 /// The closest approach of two airborne UAVs.
@@ -385,6 +393,11 @@ impl Mission {
             .collect()
     }
 
+    /// Whether `uav` is in the mission and not lost.
+    pub fn is_alive(&self, uav: UavId) -> bool {
+        self.agents.get(&uav).is_some_and(|a| a.alive)
+    }
+
     /// Every expected UAV said hello.
     pub fn all_joined(&self) -> bool {
         self.joined.len() == self.expected.len()
@@ -432,6 +445,10 @@ impl Mission {
 
     fn take_report(&mut self, msg: MessageRef, report: ObstacleReport) {
         if let Some(a) = self.agents.get_mut(&report.reporter) {
+            // A report sent again (the agent answers a repeated clock) is taken once.
+            if !a.reports_in.insert(msg.seq) {
+                return;
+            }
             a.received_report_seq = Some(a.received_report_seq.map_or(msg.seq, |s| s.max(msg.seq)));
         }
         self.pending_reports.push((msg, report));
@@ -459,7 +476,8 @@ impl Mission {
 
     fn tick_telemetry(&mut self, t: Telemetry) {
         let Some(step) = &t.step else { return };
-        if step.tick != self.tick {
+        // Sent again (the agent answers a repeated clock): taken once.
+        if step.tick != self.tick || self.open.telemetry_in.contains(&t.uav) {
             return;
         }
         let Some(a) = self.agents.get_mut(&t.uav) else {
@@ -518,9 +536,10 @@ impl Mission {
             let id = u.uav as UavId;
             let region = records::region_of(&plan.partition.region_cells(u.uav));
             let msg = records::plan_message(u, 1, self.field_version, PlanReason::Initial, region);
-            out.send(0.0, Body::Plan(msg))?;
+            out.send(0.0, Body::Plan(msg.clone()))?;
             if let Some(a) = self.agents.get_mut(&id) {
                 a.plan_version = 1;
+                a.last_plan = Some((0.0, msg));
             }
         }
         self.plan = Some(plan);
@@ -574,10 +593,6 @@ impl Mission {
             })
             .map(PeerFix::of)
             .collect();
-        self.open = OpenTick {
-            live,
-            ..OpenTick::default()
-        };
         self.stage = Stage::InTick;
         let clock = Clock {
             sim_time_s: t0,
@@ -590,7 +605,33 @@ impl Mission {
                 peers,
             }),
         };
+        self.open = OpenTick {
+            live,
+            clock: Some((t0, clock.clone())),
+            ..OpenTick::default()
+        };
         Ok(Some((t0, clock)))
+    }
+
+    /// Sends again what the open tick's stragglers need to fly and close it: its
+    /// clock (an agent that flew it already answers with what closed it) and each
+    /// straggler's latest plan. For a link that dropped messages, or a coordinator
+    /// frozen past its lease; an agent ignores what it holds already.
+    pub fn repeat_for_stragglers(&self, out: &mut impl Outputs) -> Result<(), MissionError> {
+        self.expect(Stage::InTick, "repeat_for_stragglers")?;
+        let stragglers = self.stragglers();
+        if stragglers.is_empty() {
+            return Ok(());
+        }
+        if let Some((t0, clock)) = &self.open.clock {
+            out.send(*t0, Body::Clock(clock.clone()))?;
+        }
+        for u in stragglers {
+            if let Some((sim_s, plan)) = self.agents.get(&u).and_then(|a| a.last_plan.as_ref()) {
+                out.send(*sim_s, Body::Plan(plan.clone()))?;
+            }
+        }
+        Ok(())
     }
 
     /// Every agent the open tick waits for is done with it or gone.
@@ -948,7 +989,8 @@ impl Mission {
             PlanReason::FieldChanged,
             region,
         );
-        out.send(self.sim_s, Body::Plan(msg))?;
+        out.send(self.sim_s, Body::Plan(msg.clone()))?;
+        a.last_plan = Some((self.sim_s, msg));
         match plan.uavs.iter_mut().find(|u| u.uav == id as usize) {
             Some(slot) => *slot = np,
             None => plan.uavs.push(np),

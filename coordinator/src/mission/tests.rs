@@ -581,3 +581,68 @@ fn calls_out_of_order_are_errors() {
     ));
     assert!(m.report(&RunFigures::default()).is_err());
 }
+
+#[test]
+fn a_tick_waiting_for_a_straggler_repeats_its_clock_and_the_stragglers_plan() {
+    let (mut m, start_out) = started();
+    let (t0, clock) = m.begin_tick().expect("stage").expect("live agents");
+    let tick = clock.step.as_ref().expect("lock-step").tick;
+    m.handle(telemetry(
+        0,
+        tick,
+        start_of(&m, 0),
+        FlightState::Flying,
+        &[],
+        None,
+    ));
+    assert_eq!(m.stragglers(), vec![1]);
+    let mut out = Vec::new();
+    m.repeat_for_stragglers(&mut out).expect("in a tick");
+    assert_eq!(out.len(), 2, "{out:?}");
+    assert_eq!(out[0], (t0, Body::Clock(clock)));
+    let plan_1 = plans(&start_out).into_iter().find(|p| p.uav == 1).cloned();
+    assert_eq!(plans(&out), vec![&plan_1.expect("uav-1 had a plan")]);
+    // Once nobody straggles nothing is repeated.
+    m.handle(telemetry(
+        1,
+        tick,
+        start_of(&m, 1),
+        FlightState::Flying,
+        &[],
+        None,
+    ));
+    let mut again = Vec::new();
+    m.repeat_for_stragglers(&mut again).expect("in a tick");
+    assert!(again.is_empty());
+}
+
+#[test]
+fn telemetry_and_reports_sent_again_are_taken_once() {
+    let (mut m, _) = started();
+    let (_, clock) = m.begin_tick().expect("stage").expect("live agents");
+    let tick = clock.step.expect("lock-step").tick;
+    let cells = [Cell::new(1, 1), Cell::new(2, 1)];
+    let p0 = start_of(&m, 0);
+    for _ in 0..2 {
+        m.handle(report(0, 4, &[Cell::new(5, 9)], ObstacleMotion::Static));
+        m.handle(telemetry(0, tick, p0, FlightState::Done, &cells, Some(4)));
+    }
+    m.handle(telemetry(
+        1,
+        tick,
+        start_of(&m, 1),
+        FlightState::Flying,
+        &[],
+        None,
+    ));
+    assert_eq!(
+        m.pending_reports.len(),
+        1,
+        "the report sent again is dropped"
+    );
+    assert_eq!(
+        m.agents[&0].done_ticks, 1,
+        "the telemetry sent again is dropped"
+    );
+    assert!(m.tick_complete());
+}

@@ -186,6 +186,16 @@ impl Agent {
             return Vec::new();
         };
         let t = &plan.trajectory;
+        // The way home is a straight line to the start: a detour rejoins it only there
+        // (points along it lie across whatever it crosses, tree rows say).
+        if self.returning && self.escape.is_none() {
+            let end = t.end();
+            return vec![Rejoin {
+                point: end,
+                exit: end,
+                route_s: t.length(),
+            }];
+        }
         let r = self.config.idstar.smoothing.design_radius_m();
         let exit_gap = 3.0 * r;
         let spacing = (10.0 * self.known.cell_size()).max(2.0 * exit_gap);

@@ -61,7 +61,9 @@ impl Agent {
 
     /// Marks cells whose centre lies within half the swath of segment `a b`.
     pub(super) fn cover(&mut self, a: Point, b: Point) {
-        if self.plan.is_none() || !matches!(self.state, AgentState::Flying | AgentState::Replanning)
+        if self.plan.is_none()
+            || self.returning
+            || !matches!(self.state, AgentState::Flying | AgentState::Replanning)
         {
             return;
         }

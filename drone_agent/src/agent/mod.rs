@@ -189,6 +189,10 @@ pub enum AgentInput {
     /// obstruction) will block soon: the agent treats them as blocked from now on, so
     /// it leaves or avoids them before they block, and its sensor does not clear them.
     Anticipated(Vec<Cell>),
+    /// Failsafe: fly back to `home` by the way the agent's own map allows (the straight
+    /// line, with ID* detours around every part of it that map blocks, giving way and
+    /// escaping as on any route) and land there. Nothing is covered from now on.
+    ReturnHome(Point),
 }
 
 /// The UAV's state after a tick.
@@ -450,6 +454,8 @@ pub struct Agent {
     escape: Option<Escape>,
     /// Cells blocked ahead of a known scheduled change.
     anticipated: std::collections::BTreeSet<Cell>,
+    /// Flying home on a failsafe: the route is not the coordinator's and covers nothing.
+    returning: bool,
 }
 
 /// When the agent last did what it does periodically, simulated seconds
@@ -542,6 +548,7 @@ impl Agent {
             min_clearance_m: f64::INFINITY,
             escape: None,
             anticipated: std::collections::BTreeSet::new(),
+            returning: false,
         })
     }
 
@@ -579,6 +586,11 @@ impl Agent {
     /// Number of replanning calls made.
     pub fn replans(&self) -> u64 {
         self.calls
+    }
+
+    /// Whether it flies home on a failsafe ([`AgentInput::ReturnHome`]).
+    pub fn returning(&self) -> bool {
+        self.returning
     }
 
     fn set_state(&mut self, to: AgentState, reason: &str, out: &mut Vec<AgentOutput>) {
@@ -676,6 +688,28 @@ impl Agent {
                     .collect();
                 self.anticipated.extend(new.iter().map(|&(c, _)| c));
                 self.apply_static(&new, &mut out);
+            }
+            AgentInput::ReturnHome(home) => {
+                // What the mission covered is reported now; the way home covers nothing.
+                self.flush_coverage(&mut out);
+                self.returning = true;
+                let version = self
+                    .escape
+                    .as_ref()
+                    .and_then(|e| e.saved.as_ref())
+                    .or(self.plan.as_ref())
+                    .map_or(0, |p| p.version);
+                // The route is the home point alone: a plan is flown from where the UAV
+                // is, also when it is installed at the end of an escape.
+                let plan = RoutePlan {
+                    plan_version: version,
+                    route: vec![home],
+                    critical_nodes: Vec::new(),
+                };
+                match self.escape.as_mut() {
+                    Some(e) => e.pending_plan = Some(plan),
+                    None => self.set_plan(plan, &mut out),
+                }
             }
         }
         out

@@ -176,13 +176,15 @@ fn equipment_name(names: &[String], track: u32) -> String {
         .unwrap_or_else(|| format!("unknown machine {track}"))
 }
 
-/// The agent's telemetry closing a tick (or its last one, after the end).
+/// The agent's telemetry closing a tick (or its last one, after the end; or outside a
+/// tick, `step` none), its state `state` when the failsafe overrides the agent's.
 pub(super) fn telemetry(
     agent: &Agent,
     metrics: &TrackMetrics,
     covered: Vec<Cell>,
     altitude_m: f64,
-    step: StepDone,
+    state: Option<FlightState>,
+    step: Option<StepDone>,
 ) -> Telemetry {
     let t = agent.telemetry();
     let u = agent.uav();
@@ -196,7 +198,7 @@ pub(super) fn telemetry(
         plan_version: t.plan_version,
         progress_m: u.progress_m,
         covered: region_of(&covered),
-        state: flight_state(t.state),
+        state: state.unwrap_or(flight_state(t.state)),
         min_clearance_m: if metrics.min_clearance_m.is_finite() {
             metrics.min_clearance_m
         } else {
@@ -204,6 +206,6 @@ pub(super) fn telemetry(
         },
         distance_m: t.distance_m,
         energy_j: t.energy_j,
-        step: Some(step),
+        step,
     }
 }

@@ -6,7 +6,8 @@ use super::convert::{Emitted, emit, report_input};
 use super::{NodeError, Out, handle};
 use crate::agent::{Agent, AgentInput, AgentOutput};
 use protocol::msg::{
-    Body, Envelope, FieldUpdate, MessageRef, MissionPhase, Plan, ReportApplied, Step, UavId,
+    Body, Envelope, FieldUpdate, MessageRef, MissionPhase, Plan, ReportApplied, Step, Telemetry,
+    UavId,
 };
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -31,6 +32,14 @@ pub(super) struct Inbox {
     /// Per peer: the last tick it finished and the last report it said it sent.
     ends: BTreeMap<UavId, (u64, Option<u64>)>,
     pub(super) phase: Option<MissionPhase>,
+    /// The pace of the last clock: simulated seconds per wall second (may be infinite)
+    /// and its tick's length, seconds.
+    pub(super) pace: Option<(f64, f64)>,
+    /// Per peer: its latest telemetry and the simulated time it was stamped with, for
+    /// a flight without the coordinator's clock (which otherwise carries peers).
+    pub(super) peer_fixes: BTreeMap<UavId, (f64, Telemetry)>,
+    /// UAVs in the fleet: telemetry of higher ids is no peer's.
+    pub(super) fleet_size: u32,
 }
 
 impl Inbox {
@@ -67,6 +76,14 @@ impl Inbox {
                     .insert(seq, env.clone());
             }
             Body::Telemetry(t) if t.uav != me => {
+                let newer = self
+                    .peer_fixes
+                    .get(&t.uav)
+                    .is_none_or(|(s, _)| *s <= env.header.sim_time_s);
+                if newer && t.uav < self.fleet_size && env.header.sim_time_s.is_finite() {
+                    self.peer_fixes
+                        .insert(t.uav, (env.header.sim_time_s, t.clone()));
+                }
                 if let Some(s) = &t.step {
                     let end = self
                         .ends
@@ -93,6 +110,9 @@ impl Inbox {
                         return;
                     }
                     self.clocks.insert(step.tick, (c.sim_time_s, step.clone()));
+                    if c.time_factor > 0.0 {
+                        self.pace = Some((c.time_factor, step.step_s));
+                    }
                 }
             }
             Body::MissionStatus(s) => self.phase = Some(s.phase.clone()),
@@ -449,6 +469,64 @@ impl EarlyReports {
             dt: self.dt,
             ..Self::default()
         };
+        Ok(())
+    }
+
+    /// Without a coordinator there is no barrier to order reports against: keeps what
+    /// was applied early (held outputs published, the snapshot dropped) and applies
+    /// every other report received, by reporter and sequence, at `sim_s`.
+    pub(super) fn apply_without_barrier(
+        &mut self,
+        agent: &mut Agent,
+        inbox: &mut Inbox,
+        out: &mut Out<'_>,
+        sim_s: f64,
+    ) -> Result<(), NodeError> {
+        let me = agent.config().uav;
+        if self.snapshot.take().is_some() {
+            self.since_snapshot.clear();
+            let held = std::mem::take(&mut self.held);
+            emit(
+                out,
+                agent,
+                &held,
+                sim_s,
+                &mut Emitted::default(),
+                &self.names,
+            )?;
+        }
+        let mut due: Vec<Envelope> = Vec::new();
+        for (r, m) in inbox.reports.iter_mut() {
+            let from = self.applied.get(r).map_or(Some(0), |s| s.checked_add(1));
+            let stale: Vec<u64> = m
+                .keys()
+                .copied()
+                .filter(|k| from.is_none_or(|f| *k < f))
+                .collect();
+            for k in stale {
+                m.remove(&k);
+            }
+            due.extend(std::mem::take(m).into_values());
+        }
+        due.sort_by_key(report_key);
+        for env in due {
+            let key = report_key(&env);
+            let Some(report) = report_input(&env, &self.names, self.grid) else {
+                continue;
+            };
+            let e = handle(out, agent, AgentInput::Report(report), sim_s, &self.names)?;
+            out.send(
+                sim_s,
+                ReportApplied {
+                    uav: me,
+                    report: MessageRef::to(&env.header),
+                    via_field_version: None,
+                    replanned: e.replanned,
+                },
+            )?;
+            let seq = self.applied.entry(key.0).or_insert(key.1);
+            *seq = (*seq).max(key.1);
+        }
         Ok(())
     }
 }

@@ -24,7 +24,7 @@ use early::{EarlyReports, Inbox};
 use field_model::dynamic::DynamicField;
 use field_model::{Cell, Point, Vector};
 use protocol::msg::{
-    AgentHello, Body, Envelope, FlightState, MissionPhase, Stamper, Step, StepDone, UavId,
+    AgentHello, Barrier, Body, Envelope, FlightState, MissionPhase, Stamper, Step, StepDone, UavId,
 };
 use protocol::topic::{FleetId, sender};
 
@@ -38,6 +38,21 @@ impl Wire for Vec<Envelope> {
     fn publish(&mut self, env: &Envelope) -> Result<(), protocol::Error> {
         self.push(env.clone());
         Ok(())
+    }
+}
+
+/// A wire that keeps what a tick closes with: its obstacle reports and telemetry.
+struct Keep<'a> {
+    inner: &'a mut dyn Wire,
+    kept: &'a mut Vec<Envelope>,
+}
+
+impl Wire for Keep<'_> {
+    fn publish(&mut self, env: &Envelope) -> Result<(), protocol::Error> {
+        if matches!(env.body, Body::ObstacleReport(_) | Body::Telemetry(_)) {
+            self.kept.push(env.clone());
+        }
+        self.inner.publish(env)
     }
 }
 
@@ -77,6 +92,24 @@ pub enum NodeError {
     NotReady(u64),
 }
 
+/// What an agent does once the coordinator is lost mid-mission (docs/RUNTIME.md,
+/// "When the coordinator is lost").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Failsafe {
+    /// Hovering where the last tick left it, waiting for the coordinator. The fleet's
+    /// simulated clock is the coordinator's, so the simulated world stands still
+    /// meanwhile and the next clock, if it comes, continues the mission unchanged.
+    Holding,
+    /// The coordinator did not come back in time: flying back to its start on its own
+    /// clock, at the coordinator's last pace.
+    Returning,
+    /// Landed: at its start (`home`), or where the way back ended.
+    Landed {
+        /// Within a cell of its start.
+        home: bool,
+    },
+}
+
 /// How an agent's mission ended.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AgentRunSummary {
@@ -84,6 +117,8 @@ pub struct AgentRunSummary {
     pub uav: UavId,
     /// The mission phase the coordinator announced last.
     pub phase: MissionPhase,
+    /// The failsafe it ended in, if the coordinator was lost.
+    pub failsafe: Option<Failsafe>,
     /// The agent's final state.
     pub state: AgentState,
     /// Messages this agent published (including its last one).
@@ -127,7 +162,20 @@ pub struct AgentNode {
     ticks: u64,
     /// Wall seconds, for the timings of debug lines only (0 unless given).
     wall: Box<dyn Fn() -> f64 + Send>,
+    failsafe: Option<Failsafe>,
+    /// What closed the last tick flown (its obstacle reports and telemetry), sent again
+    /// when the coordinator asks for that tick again (its clock repeated).
+    last_tick: Vec<Envelope>,
+    /// Messages sent again that way: they count as published.
+    resent: u64,
+    /// When the way home began, simulated seconds.
+    return_began_s: f64,
+    /// The longest flight home, simulated seconds, before it lands where it is.
+    max_return_s: f64,
 }
+
+/// A tick's length on the agent's own clock when no clock ever said one, seconds.
+const OWN_STEP_S: f64 = 0.5;
 
 impl AgentNode {
     /// The agent of `uav` in `scenario`, flying sub-steps of `sub_step_s` seconds and
@@ -159,6 +207,12 @@ impl AgentNode {
         let agent = Agent::new(agent_cfg, known, start, std::f64::consts::FRAC_PI_2)?;
         let fleet_cfg = scenario.fleet();
         let cell_m = scenario.field().cell_size_m;
+        let mut inbox = Inbox::default();
+        inbox.fleet_size = starts.len() as u32;
+        // Three times the field's diagonal at cruise, and a minute to spare: longer
+        // than any way around the field's obstacles, short of a UAV circling forever.
+        let (w, h) = (grid.0 as f64 * cell_m, grid.1 as f64 * cell_m);
+        let max_return_s = 3.0 * w.hypot(h) / fleet_cfg.cruise_speed_mps.max(0.1) + 60.0;
         Ok(AgentNode {
             me: uav,
             start,
@@ -171,7 +225,7 @@ impl AgentNode {
                 fleet_cfg.max_turn_rad(),
                 0.1 * fleet_cfg.cruise_speed_mps,
             ),
-            inbox: Inbox::default(),
+            inbox,
             early: EarlyReports::new(names, grid),
             stamper: Stamper::new(fleet, &sender::uav(uav))?,
             sent: Sent::default(),
@@ -182,6 +236,11 @@ impl AgentNode {
             sim_s: 0.0,
             ticks: 0,
             wall: Box::new(|| 0.0),
+            failsafe: None,
+            last_tick: Vec::new(),
+            resent: 0,
+            return_began_s: 0.0,
+            max_return_s,
         })
     }
 
@@ -207,9 +266,41 @@ impl AgentNode {
         self.sim_s
     }
 
-    /// Messages published so far.
+    /// Messages published so far (those sent again included).
     pub fn published(&self) -> u64 {
-        self.stamper.next_seq()
+        self.stamper.next_seq() + self.resent
+    }
+
+    /// The coordinator repeats the clock of a tick it still waits for (it missed what
+    /// closed it: a link that dropped, a coordinator frozen past its lease): when that
+    /// is the tick this agent flew last, sends again what closed it, same messages.
+    /// Clocks of ticks flown before are dropped. Returns whether it sent anything.
+    pub fn answer_repeats(&mut self, wire: &mut dyn Wire) -> Result<bool, NodeError> {
+        let flown = self.next_tick.saturating_sub(1);
+        let old: Vec<u64> = self
+            .inbox
+            .clocks
+            .range(..self.next_tick)
+            .map(|(k, _)| *k)
+            .collect();
+        let asked = old.contains(&flown) && flown > 0;
+        for k in old {
+            self.inbox.clocks.remove(&k);
+        }
+        if !asked || self.last_tick.is_empty() {
+            return Ok(false);
+        }
+        tracing::info!(
+            uav = self.me,
+            tick = flown,
+            messages = self.last_tick.len(),
+            "the coordinator asks for the tick again; sending it again"
+        );
+        for env in &self.last_tick {
+            wire.publish(env)?;
+            self.resent += 1;
+        }
+        Ok(true)
     }
 
     fn out<'a>(stamper: &'a mut Stamper, wire: &'a mut dyn Wire) -> Out<'a> {
@@ -253,9 +344,214 @@ impl AgentNode {
             .filter(|p| matches!(p, MissionPhase::Completed | MissionPhase::Failed { .. }))
     }
 
-    /// The next tick to fly, once its clock has come.
+    /// The next tick to fly, once its clock has come (none once the failsafe has
+    /// taken the agent home: it flies on its own clock, [`Self::fly_alone`]).
     pub fn next_step(&self) -> Option<&(f64, Step)> {
+        if matches!(
+            self.failsafe,
+            Some(Failsafe::Returning | Failsafe::Landed { .. })
+        ) {
+            return None;
+        }
         self.inbox.clocks.get(&self.next_tick)
+    }
+
+    /// The failsafe the agent is in, if any.
+    pub fn failsafe(&self) -> Option<Failsafe> {
+        self.failsafe
+    }
+
+    /// The coordinator's last pace: simulated seconds per wall second (may be
+    /// infinite) and its tick's length, seconds.
+    pub fn pace(&self) -> Option<(f64, f64)> {
+        self.inbox.pace
+    }
+
+    /// The coordinator's liveliness vanished: once the mission has started (and until
+    /// it has ended) the agent holds where it is and says so. Returns whether it
+    /// began to hold.
+    pub fn coordinator_lost(&mut self, wire: &mut dyn Wire) -> Result<bool, NodeError> {
+        if !self.mission_started() || self.ended().is_some() || self.failsafe.is_some() {
+            return Ok(false);
+        }
+        self.failsafe = Some(Failsafe::Holding);
+        tracing::warn!(
+            uav = self.me,
+            sim_s = self.sim_s,
+            at = ?self.agent.uav().position,
+            "coordinator lost: holding"
+        );
+        self.state_telemetry(wire, Vec::new())?;
+        Ok(true)
+    }
+
+    /// The coordinator's liveliness is back while the agent holds: it goes on with the
+    /// next clock. Returns whether it was holding.
+    pub fn coordinator_back(&mut self, wire: &mut dyn Wire) -> Result<bool, NodeError> {
+        if self.failsafe != Some(Failsafe::Holding) {
+            return Ok(false);
+        }
+        self.failsafe = None;
+        tracing::info!(
+            uav = self.me,
+            sim_s = self.sim_s,
+            "coordinator back: resuming"
+        );
+        self.state_telemetry(wire, Vec::new())?;
+        Ok(true)
+    }
+
+    /// The coordinator did not come back in time: the agent flies home on its own
+    /// clock (or, landed at the end of its route already, stays there).
+    pub fn begin_return(&mut self, wire: &mut dyn Wire) -> Result<(), NodeError> {
+        if self.failsafe != Some(Failsafe::Holding) {
+            return Ok(());
+        }
+        let out = &mut Self::out(&mut self.stamper, wire);
+        self.early
+            .apply_without_barrier(&mut self.agent, &mut self.inbox, out, self.sim_s)?;
+        let names = self.early.names();
+        self.return_began_s = self.sim_s;
+        let mut covered = Vec::new();
+        if self.agent.state() == AgentState::Done {
+            self.failsafe = Some(Failsafe::Landed {
+                home: self.at_home(),
+            });
+            tracing::warn!(
+                uav = self.me,
+                sim_s = self.sim_s,
+                "failsafe: already landed; staying"
+            );
+        } else {
+            covered = handle(
+                out,
+                &mut self.agent,
+                AgentInput::ReturnHome(self.start),
+                self.sim_s,
+                names,
+            )?
+            .covered;
+            self.failsafe = Some(Failsafe::Returning);
+            tracing::warn!(
+                uav = self.me,
+                sim_s = self.sim_s,
+                from = ?self.agent.uav().position,
+                home = ?self.start,
+                "failsafe: returning to the start"
+            );
+        }
+        self.state_telemetry(wire, covered)?;
+        Ok(())
+    }
+
+    /// Flies one tick on the agent's own clock while it returns: peers from their own
+    /// telemetry, their reports as they come, then the tick as [`Self::fly_tick`]
+    /// flies it. Lands at its start, or where it is once the way home has taken
+    /// longer than any way around the field could.
+    pub fn fly_alone(&mut self, wire: &mut dyn Wire) -> Result<(), NodeError> {
+        if self.failsafe != Some(Failsafe::Returning) {
+            return Ok(());
+        }
+        let t0 = self.sim_s;
+        let step_s = self.inbox.pace.map_or(OWN_STEP_S, |(_, s)| s);
+        {
+            let out = &mut Self::out(&mut self.stamper, wire);
+            let names = self.early.names();
+            let me = self.me;
+            let peers: Vec<PeerState> = std::mem::take(&mut self.inbox.peer_fixes)
+                .into_iter()
+                .filter(|(u, _)| *u != me)
+                .map(|(u, (s, t))| PeerState {
+                    uav: u,
+                    time_s: s,
+                    position: pt(t.position),
+                    velocity: Vector::new(t.velocity[0], t.velocity[1]),
+                    landed: matches!(t.state, FlightState::Done | FlightState::Landed),
+                })
+                .collect();
+            if !peers.is_empty() {
+                handle(out, &mut self.agent, AgentInput::Peers(peers), t0, names)?;
+            }
+            self.early
+                .apply_without_barrier(&mut self.agent, &mut self.inbox, out, t0)?;
+        }
+        let step = Step {
+            tick: self.next_tick,
+            step_s,
+            barrier: Barrier::default(),
+            peers: Vec::new(),
+        };
+        let covered = self.fly(wire, &step, t0)?;
+        self.sim_s = t0 + step_s;
+        if self.agent.state() == AgentState::Done {
+            let home = self.at_home();
+            self.failsafe = Some(Failsafe::Landed { home });
+            tracing::warn!(uav = self.me, sim_s = self.sim_s, home, at = ?self.agent.uav().position, "failsafe: landed");
+        } else if self.sim_s - self.return_began_s > self.max_return_s {
+            self.failsafe = Some(Failsafe::Landed { home: false });
+            tracing::warn!(uav = self.me, sim_s = self.sim_s, at = ?self.agent.uav().position, "failsafe: no way home in time; landed where it is");
+        }
+        let done = self.step_done(step.tick, self.published(), false);
+        let t = telemetry(
+            &self.agent,
+            &self.metrics,
+            covered,
+            self.altitude_m,
+            self.flight_state(),
+            Some(done),
+        );
+        Self::out(&mut self.stamper, wire).send(self.sim_s, t)?;
+        self.ticks += 1;
+        self.next_tick += 1;
+        Ok(())
+    }
+
+    fn at_home(&self) -> bool {
+        let cell = self.world.field().base.cell_size();
+        (self.agent.uav().position - self.start).norm() <= cell
+    }
+
+    /// The state telemetry says: the failsafe's, or the agent's.
+    fn flight_state(&self) -> Option<FlightState> {
+        self.failsafe.map(|f| match f {
+            Failsafe::Holding => FlightState::Holding,
+            Failsafe::Returning => FlightState::Returning,
+            Failsafe::Landed { .. } => FlightState::Landed,
+        })
+    }
+
+    /// Telemetry outside a tick (it closes none), when the failsafe changes, with the
+    /// cells covered that it reports.
+    fn state_telemetry(
+        &mut self,
+        wire: &mut dyn Wire,
+        covered: Vec<Cell>,
+    ) -> Result<(), NodeError> {
+        let t = telemetry(
+            &self.agent,
+            &self.metrics,
+            covered,
+            self.altitude_m,
+            self.flight_state(),
+            None,
+        );
+        Self::out(&mut self.stamper, wire).send(self.sim_s, t)?;
+        Ok(())
+    }
+
+    /// The figures a tick's telemetry closes it with.
+    fn step_done(&self, tick: u64, messages_published: u64, last: bool) -> StepDone {
+        StepDone {
+            tick,
+            last_report_seq: self.sent.last_report_seq,
+            messages_published,
+            collisions: self.metrics.collisions,
+            max_turn_rad: self.metrics.max_turn_rad,
+            replans: self.agent.replans(),
+            obstacle_reports: self.sent.reports,
+            stop_turns: self.metrics.stop_turns,
+            last,
+        }
     }
 
     /// What the next tick's barrier still lacks, in words for a timeout message;
@@ -290,23 +586,26 @@ impl AgentNode {
         let Some((t0, step)) = self.inbox.clocks.remove(&self.next_tick) else {
             return Err(NodeError::NotReady(self.next_tick));
         };
+        let mut kept = Vec::new();
+        let wire = &mut Keep {
+            inner: wire,
+            kept: &mut kept,
+        };
         self.apply_barrier(wire, &step, t0)?;
         let covered = self.fly(wire, &step, t0)?;
-        let mut out = Self::out(&mut self.stamper, wire);
         self.sim_s = t0 + step.step_s;
-        let done = StepDone {
-            tick: step.tick,
-            last_report_seq: self.sent.last_report_seq,
-            messages_published: out.stamper.next_seq(),
-            collisions: self.metrics.collisions,
-            max_turn_rad: self.metrics.max_turn_rad,
-            replans: self.agent.replans(),
-            obstacle_reports: self.sent.reports,
-            stop_turns: self.metrics.stop_turns,
-            last: false,
-        };
-        let t = telemetry(&self.agent, &self.metrics, covered, self.altitude_m, done);
+        let done = self.step_done(step.tick, self.published(), false);
+        let t = telemetry(
+            &self.agent,
+            &self.metrics,
+            covered,
+            self.altitude_m,
+            self.flight_state(),
+            Some(done),
+        );
+        let mut out = Self::out(&mut self.stamper, wire);
         out.send(self.sim_s, t)?;
+        self.last_tick = kept;
         self.ticks += 1;
         self.next_tick += 1;
         Ok(())
@@ -419,31 +718,22 @@ impl AgentNode {
         Ok(covered)
     }
 
-    /// Once the mission has ended: sends the last telemetry with the final message
-    /// count and says how the mission went.
+    /// Once the mission has ended (or the failsafe has landed the UAV): sends the last
+    /// telemetry with the final message count and says how the mission went.
     pub fn farewell(&mut self, wire: &mut dyn Wire) -> Result<AgentRunSummary, NodeError> {
         let phase = self.ended().cloned().unwrap_or(MissionPhase::Running);
-        let mut out = Self::out(&mut self.stamper, wire);
-        let done = StepDone {
-            tick: self.next_tick.saturating_sub(1),
-            last_report_seq: self.sent.last_report_seq,
-            messages_published: out.stamper.next_seq() + 1,
-            collisions: self.metrics.collisions,
-            max_turn_rad: self.metrics.max_turn_rad,
-            replans: self.agent.replans(),
-            obstacle_reports: self.sent.reports,
-            stop_turns: self.metrics.stop_turns,
-            last: true,
-        };
+        let done = self.step_done(self.next_tick.saturating_sub(1), self.published() + 1, true);
         let t = telemetry(
             &self.agent,
             &self.metrics,
             Vec::new(),
             self.altitude_m,
-            done,
+            self.flight_state(),
+            Some(done),
         );
+        let mut out = Self::out(&mut self.stamper, wire);
         out.send(self.sim_s, t)?;
-        let published = out.stamper.next_seq();
+        let published = self.published();
         tracing::info!(
             uav = self.me,
             ?phase,
@@ -453,11 +743,13 @@ impl AgentNode {
             stop_turns = self.metrics.stop_turns,
             min_clearance_m = self.metrics.min_clearance_m,
             min_clearance_at = ?self.metrics.min_clearance_at,
+            failsafe = ?self.failsafe,
             "mission over"
         );
         Ok(AgentRunSummary {
             uav: self.me,
             phase,
+            failsafe: self.failsafe,
             state: self.agent.state(),
             messages_published: published,
             ticks: self.ticks,

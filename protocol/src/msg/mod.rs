@@ -386,6 +386,13 @@ pub enum FlightState {
     Unsafe,
     /// The agent gave up (no path, battery, crash); see the mission status.
     Failed,
+    /// Failsafe: the coordinator is lost; hovering where it was, waiting for it.
+    Holding,
+    /// Failsafe: the coordinator did not come back in time; flying back to its start
+    /// on its own clock.
+    Returning,
+    /// Failsafe: landed (at its start, or where the way back ended); the agent exits.
+    Landed,
 }
 
 /// A UAV's state, sent a few times per second.

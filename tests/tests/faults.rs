@@ -1,0 +1,306 @@
+//! Faults with real processes over zenoh, one fleet at a time (they time leases).
+//!
+//! The coordinator lost for good, killed (SIGKILL) or frozen (SIGSTOP) mid-mission:
+//! every agent holds, flies home on its own clock after `--failsafe-s`, lands at its
+//! start and exits with status 3 within the failsafe, the lease, its flight home (at
+//! the coordinator's pace) and 2 s of the signal; its own log shows each step, read
+//! back from the MCAP file and through `agrifleet inspect`.
+//!
+//! The coordinator or an agent frozen past the lease and continued before the
+//! failsafe: the fleet waits for it, repeats what it missed, and flies the very
+//! mission it would have flown without the fault (the report equals the harness's).
+
+use agrifleet_tests::harness::Harness;
+use agrifleet_tests::{agrifleet_bin, outcome, read_report, run, scratch, wait_status};
+use protocol::log::LogReader;
+use protocol::msg::{Body, FlightState, Telemetry};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+const LEASE_MS: u64 = 1000;
+const FAILSAFE_S: u64 = 2;
+const UAVS: u32 = 3;
+const TIME_FACTOR: f64 = 20.0;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+/// One fleet at a time: fleets in parallel on a small machine would stretch the
+/// timings the tests check.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+/// The shipped orchard's coordinator (a zenoh router, time factor 20, with a report)
+/// and its three agents (clients, each with its own log), started in `dir`; returns
+/// once they fly.
+fn start_fleet(dir: &Path, fleet: &str) -> (Child, Vec<Child>) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let log = |name: &str| std::fs::File::create(dir.join(format!("{name}.log"))).expect("log");
+    let lease = LEASE_MS.to_string();
+    let coordinator = Command::new(agrifleet_bin())
+        .args([
+            "coordinator",
+            "--scenario",
+            "02_small_orchard",
+            "--fleet",
+            fleet,
+            "--transport",
+            "zenoh",
+            "--mode",
+            "router",
+            "--listen",
+            &endpoint,
+            "--lease-ms",
+            &lease,
+            "--time-factor",
+            &TIME_FACTOR.to_string(),
+            "--log",
+            "fleet.mcap",
+            "--report",
+            "report.json",
+        ])
+        .current_dir(dir)
+        .stdout(Stdio::null())
+        .stderr(log("coordinator"))
+        .spawn()
+        .expect("coordinator starts");
+    let agents = (0..UAVS)
+        .map(|id| {
+            Command::new(agrifleet_bin())
+                .args([
+                    "agent",
+                    "--id",
+                    &id.to_string(),
+                    "--scenario",
+                    "02_small_orchard",
+                    "--fleet",
+                    fleet,
+                    "--transport",
+                    "zenoh",
+                    "--mode",
+                    "client",
+                    "--connect",
+                    &endpoint,
+                    "--lease-ms",
+                    &lease,
+                    "--failsafe-s",
+                    &FAILSAFE_S.to_string(),
+                    "--log",
+                    &format!("uav-{id}.mcap"),
+                ])
+                .current_dir(dir)
+                .stdout(Stdio::null())
+                .stderr(log(&format!("uav-{id}")))
+                .spawn()
+                .expect("agent starts")
+        })
+        .collect();
+    // Flying: every agent joined, then a few seconds (about 60 simulated) more.
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut coordinator = coordinator;
+    loop {
+        if let Ok(Some(s)) = coordinator.try_wait() {
+            let text = std::fs::read_to_string(dir.join("coordinator.log")).unwrap_or_default();
+            panic!("the coordinator exited ({s}) before the fleet flew:\n{text}");
+        }
+        let text = std::fs::read_to_string(dir.join("coordinator.log")).unwrap_or_default();
+        if text.matches("agent joined").count() >= UAVS as usize {
+            break;
+        }
+        assert!(Instant::now() < deadline, "agents never joined:\n{text}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(3));
+    (coordinator, agents)
+}
+
+fn signal(child: &Child, sig: &str) {
+    let ok = Command::new("kill")
+        .args([sig, &child.id().to_string()])
+        .status()
+        .expect("kill runs")
+        .success();
+    assert!(ok, "kill {sig} {}", child.id());
+}
+
+/// The agent's telemetry from its own log, in order, with its simulated times.
+fn telemetry(path: &Path) -> Vec<(f64, Telemetry)> {
+    let reader = LogReader::open(path).expect("the agent's log opens");
+    assert!(reader.is_complete(), "{} is complete", path.display());
+    reader
+        .messages()
+        .expect("messages")
+        .filter_map(|m| {
+            let env = m.expect("a message").envelope;
+            match env.body {
+                Body::Telemetry(t) => Some((env.header.sim_time_s, t)),
+                _ => None,
+            }
+        })
+        .collect()
+}
+
+fn lost_for_good(sig: &str, name: &str) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch(name);
+    let fleet = format!("{name}-{}", std::process::id());
+    let (mut coordinator, mut agents) = start_fleet(dir.path(), &fleet);
+    let lost = Instant::now();
+    signal(&coordinator, sig);
+    // Detection, the hold, the flight home at the coordinator's pace, and 2 s.
+    let bound = |home_s: f64| {
+        Duration::from_secs(FAILSAFE_S)
+            + Duration::from_millis(LEASE_MS)
+            + Duration::from_secs_f64(home_s / TIME_FACTOR)
+            + Duration::from_secs(2)
+    };
+    let mut exits = Vec::new();
+    for a in &mut agents {
+        let status = wait_status(a, Duration::from_secs(60));
+        exits.push((status, lost.elapsed()));
+    }
+    let _ = coordinator.kill();
+    let _ = coordinator.wait();
+    let scenario = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .load()
+        .expect("loads");
+    for (id, (status, after)) in exits.into_iter().enumerate() {
+        let text =
+            std::fs::read_to_string(dir.path().join(format!("uav-{id}.log"))).unwrap_or_default();
+        let status = status.unwrap_or_else(|| panic!("uav-{id} did not exit by itself:\n{text}"));
+        assert_eq!(status.code(), Some(3), "uav-{id}: {status}\n{text}");
+        assert!(text.contains("coordinator lost: holding"), "{text}");
+        let log = dir.path().join(format!("uav-{id}.mcap"));
+        let ts = telemetry(&log);
+        let states: Vec<FlightState> = ts.iter().map(|(_, t)| t.state).collect();
+        let holding = states.iter().position(|s| *s == FlightState::Holding);
+        let returning = states.iter().position(|s| *s == FlightState::Returning);
+        let (Some(holding), Some(returning)) = (holding, returning) else {
+            panic!("uav-{id} holds, then returns: {states:?}");
+        };
+        assert!(holding < returning, "uav-{id}: {states:?}");
+        let (landed_s, last) = ts.last().expect("a last telemetry");
+        let home_s = landed_s - ts[returning].0;
+        eprintln!("uav-{id}: exited {after:?} after the {sig}; flew home {home_s:.2} s simulated");
+        assert!(
+            after <= bound(home_s),
+            "uav-{id} exited {after:?} after the {sig}, more than {:?}",
+            bound(home_s)
+        );
+        assert_eq!(last.state, FlightState::Landed, "uav-{id}");
+        let step = last
+            .step
+            .as_ref()
+            .expect("the last telemetry closes the flight");
+        assert!(step.last && step.collisions == 0, "uav-{id}: {step:?}");
+        let start = scenario.fleet().starts[id];
+        let off = (last.position[0] - start.x).hypot(last.position[1] - start.y);
+        assert!(
+            off <= scenario.field().cell_size_m,
+            "uav-{id} landed {off:.2} m from its start"
+        );
+        // What a user reads.
+        let out = run(
+            dir.path(),
+            &["inspect", &format!("uav-{id}.mcap")],
+            Duration::from_secs(60),
+        );
+        let shown = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "inspect: {shown}");
+        assert!(
+            shown.contains("failsafe (the coordinator was lost)"),
+            "{shown}"
+        );
+        for step in ["Holding", "Returning", "Landed"] {
+            assert!(
+                shown.lines().any(|l| l.contains(&format!("uav-{id}"))
+                    && l.contains(step)
+                    && l.contains("from its start")),
+                "inspect shows uav-{id} {step}:\n{shown}"
+            );
+        }
+    }
+}
+
+#[test]
+fn agents_fail_safe_when_the_coordinator_is_killed() {
+    lost_for_good("-KILL", "coordinator-killed");
+}
+
+#[test]
+fn agents_fail_safe_when_the_coordinator_freezes() {
+    lost_for_good("-STOP", "coordinator-frozen");
+}
+
+/// Freezes the coordinator (`None`) or one agent for 1.5 s (past the 1 s lease, well
+/// within the 2 s failsafe and rejoin grace), continues it and checks the mission.
+fn frozen_and_continued(agent: Option<usize>, name: &str) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch(name);
+    let fleet = format!("{name}-{}", std::process::id());
+    let (mut coordinator, mut agents) = start_fleet(dir.path(), &fleet);
+    let frozen = match agent {
+        Some(i) => &agents[i],
+        None => &coordinator,
+    };
+    signal(frozen, "-STOP");
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(frozen, "-CONT");
+    let status = wait_status(&mut coordinator, Duration::from_secs(300));
+    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    let status = status
+        .unwrap_or_else(|| panic!("coordinator did not finish:\n{}", read("coordinator.log")));
+    for (i, a) in agents.iter_mut().enumerate() {
+        let s = wait_status(a, Duration::from_secs(30));
+        assert!(
+            s.is_some_and(|s| s.success()),
+            "uav-{i}: {s:?}\n{}",
+            read(&format!("uav-{i}.log"))
+        );
+    }
+    let coord_log = read("coordinator.log");
+    assert!(status.success(), "{coord_log}");
+    assert!(coord_log.contains("agent back"), "{coord_log}");
+    assert!(
+        !coord_log.contains("agent vanished"),
+        "no agent was given up:\n{coord_log}"
+    );
+    assert!(
+        (0..UAVS).any(|i| read(&format!("uav-{i}.log")).contains("coordinator back: resuming")),
+        "some agent held and resumed"
+    );
+    let report = read_report(&dir.path().join("report.json"));
+    assert_eq!(report.outcome, "completed", "{:?}", report.failure);
+    assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
+    assert_eq!(report.collisions, 0);
+    // The same mission as without the fault.
+    let scenario = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .load()
+        .expect("loads");
+    let harness = Harness::new(&scenario)
+        .and_then(Harness::fly)
+        .expect("the harness flies");
+    let bus: serde_json::Value =
+        serde_json::from_str(&read("report.json")).expect("the report parses");
+    assert_eq!(
+        outcome(bus),
+        outcome(serde_json::to_value(&harness).expect("serialises"))
+    );
+}
+
+#[test]
+fn a_frozen_coordinator_continued_in_time_finishes_the_same_mission() {
+    frozen_and_continued(None, "coord-frozen-cont");
+}
+
+#[test]
+fn a_frozen_agent_continued_in_time_finishes_the_same_mission() {
+    frozen_and_continued(Some(1), "agent-frozen-cont");
+}
