@@ -69,10 +69,17 @@ def trial(sig, n, dirname):
     time.sleep(3)
     sent = time.time()
     coord.send_signal(getattr(signal, "SIG" + sig))
-    exits = []
-    for a in agents:
-        code = a.wait(timeout=60)
-        exits.append((code, time.time() - sent))
+    exits = [None] * len(agents)
+    deadline = time.time() + 60
+    while None in exits and time.time() < deadline:
+        for i, a in enumerate(agents):
+            if exits[i] is None and a.poll() is not None:
+                exits[i] = (a.returncode, time.time() - sent)
+        time.sleep(0.005)
+    for i, a in enumerate(agents):
+        if exits[i] is None:
+            a.kill()
+            exits[i] = (a.wait(), float("nan"))
     coord.kill()
     coord.wait()
     rows = []

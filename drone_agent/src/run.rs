@@ -284,7 +284,7 @@ fn fly(
             last_hello = Some(Instant::now());
         }
         coordinator.follow(&mut node, bus)?;
-        if coordinator.failsafe_due(cfg.failsafe) {
+        if coordinator.failsafe_due(cfg.failsafe) || given_up(&mut node, bus)? {
             return fly_home(&mut node, bus, &inputs, stop);
         }
         // The mission ended: send the last telemetry with the message count and stop.
@@ -310,7 +310,7 @@ fn fly(
                 tracing::trace!(uav = me, tick, "waiting for {what}");
             }
             coordinator.follow(&mut node, bus)?;
-            if coordinator.failsafe_due(cfg.failsafe) {
+            if coordinator.failsafe_due(cfg.failsafe) || given_up(&mut node, bus)? {
                 return fly_home(&mut node, bus, &inputs, stop);
             }
             if coordinator.lost_at.is_some() {
@@ -338,6 +338,21 @@ fn fly(
         node.fly_tick(bus)?;
         inputs.read_peers(&mut node)?;
     }
+}
+
+/// The coordinator flies on without this UAV: no point holding for it, the failsafe
+/// takes the UAV home at once.
+fn given_up(node: &mut AgentNode, bus: &mut Bus) -> Result<bool, RunError> {
+    if !node.given_up() {
+        return Ok(false);
+    }
+    tracing::warn!(
+        uav = node.uav(),
+        sim_s = node.sim_s(),
+        "the coordinator flies on without this UAV; failsafe"
+    );
+    node.coordinator_lost(bus)?;
+    Ok(true)
 }
 
 /// The failsafe's way home: holding ran out, so the agent flies back to its start on

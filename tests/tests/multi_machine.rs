@@ -1,11 +1,18 @@
 //! Coordinator and agents on separate hosts: each in a network namespace of its own,
 //! joined by veth links, connected only by their zenoh endpoints. The agents get the
-//! scenario from the coordinator over the bus. Skipped, saying why, where network
-//! namespaces cannot be made (not root, no iproute2).
+//! scenario from the coordinator over the bus. Links are cut (the ground station's end
+//! of a drone's veth set down) and healed. The tests need root and iproute2 (as
+//! `.ci/run` has): where namespaces cannot be made they fail, saying why.
 
-use agrifleet_tests::{agrifleet_bin, read_report, scratch, wait_status};
-use std::process::{Command, Stdio};
-use std::time::Duration;
+use agrifleet_tests::harness::Harness;
+use agrifleet_tests::{agrifleet_bin, outcome, read_report, scratch, wait_status};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One fleet at a time: the link tests time leases.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// Network namespaces that are deleted when dropped, also when the test fails.
 struct Hosts {
@@ -78,80 +85,128 @@ fn make_hosts(tag: &str, drones: usize) -> Result<Hosts, String> {
     Ok(hosts)
 }
 
+/// A fleet on separate hosts: the ground station's coordinator and one agent per
+/// drone namespace.
+struct Fleet {
+    hosts: Hosts,
+    tag: String,
+    coordinator: Child,
+    agents: Vec<Child>,
+}
+
+impl Fleet {
+    /// The shipped orchard: coordinator at `time_factor` (a router with a report and a
+    /// log) and three agents (clients) started with `agent_args`; the drones know only
+    /// the ground station's address and the fleet, no scenario file.
+    fn start(test: u32, dir: &Path, time_factor: &str, agent_args: &[&str]) -> Fleet {
+        let tag = format!("{}{test}", std::process::id() % 10_000);
+        let hosts = make_hosts(&tag, 3).unwrap_or_else(|e| {
+            panic!("cannot make network namespaces ({e}): these tests need root and iproute2")
+        });
+        let fleet = format!("netns-{tag}");
+        let log =
+            |name: &str| std::fs::File::create(dir.join(format!("{name}.log"))).expect("log file");
+        let bin = agrifleet_bin();
+        let bin = bin.to_str().expect("utf-8 path");
+        let coordinator = Command::new("ip")
+            .args([
+                "netns",
+                "exec",
+                &hosts.names[0],
+                bin,
+                "coordinator",
+                "--scenario",
+                "02_small_orchard",
+                "--fleet",
+                &fleet,
+                "--transport",
+                "zenoh",
+                "--mode",
+                "router",
+                "--listen",
+                "tcp/0.0.0.0:7447",
+                "--lease-ms",
+                "1000",
+                "--time-factor",
+                time_factor,
+                "--report",
+                "report.json",
+                "--log",
+                "fleet.mcap",
+            ])
+            .current_dir(dir)
+            .stdout(Stdio::null())
+            .stderr(log("coordinator"))
+            .spawn()
+            .expect("coordinator starts");
+        let agents = (1..=3)
+            .map(|i| {
+                Command::new("ip")
+                    .args([
+                        "netns",
+                        "exec",
+                        &hosts.names[i],
+                        bin,
+                        "agent",
+                        "--id",
+                        &(i - 1).to_string(),
+                        "--fleet",
+                        &fleet,
+                        "--connect",
+                        &format!("tcp/10.77.{i}.1:7447"),
+                        "--mode",
+                        "client",
+                        "--lease-ms",
+                        "1000",
+                    ])
+                    .args(agent_args)
+                    .current_dir(dir)
+                    .stdout(Stdio::null())
+                    .stderr(log(&format!("uav-{}", i - 1)))
+                    .spawn()
+                    .expect("agent starts")
+            })
+            .collect();
+        Fleet {
+            hosts,
+            tag,
+            coordinator,
+            agents,
+        }
+    }
+
+    /// Waits until every agent has joined, then `more` (the fleet flies).
+    fn flying(&mut self, dir: &Path, more: Duration) {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let text = std::fs::read_to_string(dir.join("coordinator.log")).unwrap_or_default();
+            if text.matches("agent joined").count() >= 3 {
+                break;
+            }
+            if let Ok(Some(s)) = self.coordinator.try_wait() {
+                panic!("the coordinator exited ({s}) before the fleet flew:\n{text}");
+            }
+            assert!(Instant::now() < deadline, "agents never joined:\n{text}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        std::thread::sleep(more);
+    }
+
+    /// Sets the ground station's end of drone `i`'s link (1-based) down or up.
+    fn link(&self, i: usize, up: bool) {
+        let dev = format!("af{}g{i}", self.tag);
+        let state = if up { "up" } else { "down" };
+        ip(&["-n", &self.hosts.names[0], "link", "set", &dev, state]).expect("link set");
+    }
+}
+
 #[test]
 fn coordinator_and_agents_on_separate_hosts() {
-    let tag = format!("{}", std::process::id() % 100_000);
-    let hosts = match make_hosts(&tag, 3) {
-        Ok(h) => h,
-        Err(e) => {
-            println!("SKIPPED: cannot make network namespaces here ({e})");
-            return;
-        }
-    };
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = scratch("netns");
-    let fleet = format!("netns-{tag}");
-    let log = |name: &str| {
-        std::fs::File::create(dir.path().join(format!("{name}.log"))).expect("log file")
-    };
-    let bin = agrifleet_bin();
-    let bin = bin.to_str().expect("utf-8 path");
-    let mut coordinator = Command::new("ip")
-        .args([
-            "netns",
-            "exec",
-            &hosts.names[0],
-            bin,
-            "coordinator",
-            "--scenario",
-            "02_small_orchard",
-            "--fleet",
-            &fleet,
-            "--transport",
-            "zenoh",
-            "--mode",
-            "router",
-            "--listen",
-            "tcp/0.0.0.0:7447",
-            "--time-factor",
-            "inf",
-            "--report",
-            "report.json",
-            "--log",
-            "fleet.mcap",
-        ])
-        .current_dir(dir.path())
-        .stdout(Stdio::null())
-        .stderr(log("coordinator"))
-        .spawn()
-        .expect("coordinator starts");
-    // Drones know only the ground station's address and the fleet: no scenario file.
-    let mut agents: Vec<_> = (1..=3)
-        .map(|i| {
-            Command::new("ip")
-                .args([
-                    "netns",
-                    "exec",
-                    &hosts.names[i],
-                    bin,
-                    "agent",
-                    "--id",
-                    &(i - 1).to_string(),
-                    "--fleet",
-                    &fleet,
-                    "--connect",
-                    &format!("tcp/10.77.{i}.1:7447"),
-                    "--mode",
-                    "client",
-                ])
-                .current_dir(dir.path())
-                .stdout(Stdio::null())
-                .stderr(log(&format!("uav-{}", i - 1)))
-                .spawn()
-                .expect("agent starts")
-        })
-        .collect();
-    let status = wait_status(&mut coordinator, Duration::from_secs(600));
-    for a in &mut agents {
+    let mut fleet = Fleet::start(0, dir.path(), "inf", &[]);
+    let status = wait_status(&mut fleet.coordinator, Duration::from_secs(600));
+    for a in &mut fleet.agents {
         wait_status(a, Duration::from_secs(30));
     }
     let coord_log = std::fs::read_to_string(dir.path().join("coordinator.log")).unwrap_or_default();
@@ -162,5 +217,94 @@ fn coordinator_and_agents_on_separate_hosts() {
     assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
     assert_eq!(report.messages_published, report.messages_logged);
     assert_eq!(report.per_uav.len(), 3);
-    drop(hosts);
+}
+
+/// uav-1's link cut for 1.5 s (past the 1 s lease, within the 2 s rejoin grace and
+/// the failsafe) and healed: the fleet waits for it and flies the very mission it
+/// would have flown without the cut.
+#[test]
+fn a_link_cut_and_healed_in_time_changes_nothing() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch("netns-heal");
+    let mut fleet = Fleet::start(1, dir.path(), "20", &[]);
+    fleet.flying(dir.path(), Duration::from_secs(3));
+    fleet.link(2, false);
+    std::thread::sleep(Duration::from_millis(1500));
+    fleet.link(2, true);
+    let status = wait_status(&mut fleet.coordinator, Duration::from_secs(300));
+    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    for (i, a) in fleet.agents.iter_mut().enumerate() {
+        let s = wait_status(a, Duration::from_secs(30));
+        assert!(
+            s.is_some_and(|s| s.success()),
+            "uav-{i}: {s:?}\n{}",
+            read(&format!("uav-{i}.log"))
+        );
+    }
+    let coord_log = read("coordinator.log");
+    assert!(status.is_some_and(|s| s.success()), "{coord_log}");
+    assert!(
+        read("uav-1.log").contains("coordinator lost: holding"),
+        "{}",
+        read("uav-1.log")
+    );
+    assert!(coord_log.contains("agent back"), "{coord_log}");
+    assert!(!coord_log.contains("agent vanished"), "{coord_log}");
+    let scenario = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .load()
+        .expect("loads");
+    let harness = Harness::new(&scenario)
+        .and_then(Harness::fly)
+        .expect("the harness flies");
+    let bus: serde_json::Value =
+        serde_json::from_str(&read("report.json")).expect("the report parses");
+    assert_eq!(
+        outcome(bus),
+        outcome(serde_json::to_value(&harness).expect("serialises"))
+    );
+}
+
+/// uav-1's link cut for good: it holds, flies home after its 2 s failsafe, lands and
+/// exits with status 3; the coordinator gives it up after the rejoin grace, hands its
+/// cells to the others and the mission completes.
+#[test]
+fn a_drone_cut_off_past_its_failsafe_lands_and_the_others_cover_its_cells() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch("netns-cut");
+    let mut fleet = Fleet::start(2, dir.path(), "20", &["--failsafe-s", "2"]);
+    fleet.flying(dir.path(), Duration::from_secs(3));
+    fleet.link(2, false);
+    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    let cut_off = wait_status(&mut fleet.agents[1], Duration::from_secs(60));
+    assert_eq!(
+        cut_off.and_then(|s| s.code()),
+        Some(3),
+        "uav-1 fails safe:\n{}",
+        read("uav-1.log")
+    );
+    assert!(
+        read("uav-1.log").contains("failsafe: landed"),
+        "{}",
+        read("uav-1.log")
+    );
+    let status = wait_status(&mut fleet.coordinator, Duration::from_secs(300));
+    let coord_log = read("coordinator.log");
+    assert!(status.is_some_and(|s| s.success()), "{coord_log}");
+    for i in [0, 2] {
+        let s = wait_status(&mut fleet.agents[i], Duration::from_secs(30));
+        assert!(s.is_some_and(|s| s.success()), "uav-{i}: {s:?}");
+    }
+    assert!(coord_log.contains("agent vanished"), "{coord_log}");
+    let report = read_report(&dir.path().join("report.json"));
+    assert_eq!(report.outcome, "completed", "{:?}", report.failure);
+    assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
+    assert_eq!(report.collisions, 0);
+    let lost: Vec<u32> = report
+        .per_uav
+        .iter()
+        .filter(|u| u.lost)
+        .map(|u| u.uav)
+        .collect();
+    assert_eq!(lost, vec![1]);
 }

@@ -356,6 +356,21 @@ impl AgentNode {
         self.inbox.clocks.get(&self.next_tick)
     }
 
+    /// Whether the coordinator has given this UAV up: it releases later ticks whose
+    /// barrier leaves it out, and the tick it waits for is not among them (it was
+    /// cut off past the coordinator's rejoin grace, say). It is not re-admitted.
+    pub fn given_up(&self) -> bool {
+        let me = self.me;
+        self.failsafe.is_none()
+            && self.mission_started()
+            && self.ended().is_none()
+            && self
+                .inbox
+                .clocks
+                .range(self.next_tick.saturating_add(1)..)
+                .any(|(_, (_, step))| !step.barrier.agents.contains(&me))
+    }
+
     /// The failsafe the agent is in, if any.
     pub fn failsafe(&self) -> Option<Failsafe> {
         self.failsafe
