@@ -43,6 +43,9 @@ pub enum Command {
     /// Summarise a flight log: topics, time span, per-UAV figures, coverage, replans,
     /// obstacle reports, outcome and sensed -> applied latency; `--svg` draws it.
     Inspect(crate::inspect::InspectArgs),
+    /// Make an incomplete log whole (its recorder was killed): every message of its
+    /// complete chunks, written as a complete, indexed MCAP file.
+    Recover(RecoverArgs),
     /// Re-publish a flight log onto a bus at its recorded pace, or (`--verify`) re-run
     /// every recorded planning call and compare the outputs bit for bit.
     Replay(crate::replay::ReplayArgs),
@@ -220,4 +223,14 @@ mod tests {
     fn the_command_line_is_consistent() {
         Cli::command().debug_assert();
     }
+}
+
+/// `agrifleet recover`.
+#[derive(Debug, Args)]
+pub struct RecoverArgs {
+    /// The incomplete MCAP log (e.g. the fleet.mcap of a coordinator killed mid-flight).
+    pub log: PathBuf,
+    /// Where to write the whole log (default: `<log stem>.recovered.mcap` beside it).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }

@@ -23,6 +23,7 @@ fn main() -> ExitCode {
         Command::Coordinator(args) => fleet::coordinator(args),
         Command::Agent(args) => fleet::agent(args),
         Command::Inspect(args) => inspect::run(args),
+        Command::Recover(args) => replay::recover(args),
         Command::Replay(args) => replay::run(args),
         Command::Bench(args) => bench::run(args),
     };

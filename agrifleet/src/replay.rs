@@ -17,7 +17,7 @@
 //! the first differing fields are named. Calls are re-run in parallel.
 
 use crate::cli::{BusArgs, TransportArg, ZenohModeArg};
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use protocol::log::{LogReader, ReplayOptions, ReplaySpeed};
 use protocol::msg::{Body, UavId};
@@ -841,4 +841,33 @@ fn verify_text(r: &VerifyReport, stopped: Option<&str>) -> String {
         );
     }
     s
+}
+
+/// Runs `agrifleet recover`.
+pub fn recover(args: &crate::cli::RecoverArgs) -> Result<ExitCode> {
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = args
+            .log
+            .file_stem()
+            .map_or_else(|| "log".into(), |s| s.to_string_lossy().into_owned());
+        args.log.with_file_name(format!("{stem}.recovered.mcap"))
+    });
+    if out == args.log {
+        bail!("--out must not be the log being recovered");
+    }
+    let rep = protocol::log::recover(&args.log, &out)
+        .with_context(|| format!("cannot recover {}", args.log.display()))?;
+    println!(
+        "{}: {} messages on {} channels written to {}",
+        args.log.display(),
+        rep.messages,
+        rep.channels,
+        out.display()
+    );
+    match (rep.input_was_complete, rep.stopped_by) {
+        (true, _) => println!("the log was complete already"),
+        (false, Some(e)) => println!("the log ends in an incomplete part, dropped: {e}"),
+        (false, None) => println!("the log had no summary; every chunk was readable"),
+    }
+    Ok(ExitCode::SUCCESS)
 }

@@ -226,6 +226,28 @@ fn lost_for_good(sig: &str, name: &str) {
             );
         }
     }
+    // The coordinator's own log, cut by the signal, made whole.
+    let out = run(
+        dir.path(),
+        &["recover", "fleet.mcap", "--out", "whole.mcap"],
+        Duration::from_secs(60),
+    );
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "recover: {said}");
+    let whole = LogReader::open(dir.path().join("whole.mcap")).expect("the recovered log opens");
+    assert!(whole.is_complete(), "{said}");
+    let clocks = whole
+        .messages()
+        .expect("messages")
+        .filter(|m| {
+            m.as_ref()
+                .is_ok_and(|m| matches!(m.envelope.body, Body::Clock(_)))
+        })
+        .count();
+    assert!(
+        clocks > 0,
+        "the recovered log holds the ticks flown: {said}"
+    );
 }
 
 #[test]

@@ -786,3 +786,177 @@ fn handle(
     emit(out, agent, &outs, sim_s, &mut e, names)?;
     Ok(e)
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+    use protocol::msg::{Clock, MissionStatus, Plan, PlanReason, Region};
+
+    /// One UAV on an open 40 m x 20 m field.
+    const FIELD: &str = r#"
+name = "node_unit"
+seed = 1
+time_factor = 4.0
+
+[field]
+width_m = 40.0
+height_m = 20.0
+cell_size_m = 1.0
+
+[fleet]
+count = 2
+starts = [[2.5, 10.5], [2.5, 2.5]]
+cruise_speed_mps = 4.0
+max_turn_deg = 90.0
+sensor_radius_m = 6.0
+swath_width_m = 4.0
+safety_margin_m = 1.0
+
+[mission]
+kind = "coverage"
+max_sim_s = 60.0
+"#;
+
+    struct Coordinator {
+        stamper: Stamper,
+    }
+
+    impl Coordinator {
+        fn send(&mut self, node: &mut AgentNode, sim_s: f64, body: impl Into<Body>) {
+            let env = self.stamper.stamp(sim_s, body);
+            node.accept(&protocol::codec::encode(&env).unwrap());
+        }
+
+        fn clock(&mut self, node: &mut AgentNode, tick: u64, agents: Vec<UavId>) {
+            let t0 = (tick - 1) as f64 * 0.5;
+            let clock = Clock {
+                sim_time_s: t0,
+                time_factor: 4.0,
+                paused: false,
+                step: Some(Step {
+                    tick,
+                    step_s: 0.5,
+                    barrier: Barrier {
+                        plans: vec![(0, 1)],
+                        field_version: 0,
+                        reports: Vec::new(),
+                        agents,
+                    },
+                    peers: Vec::new(),
+                }),
+            };
+            self.send(node, t0, clock);
+        }
+    }
+
+    /// uav-0 flying east along y = 10.5 for `ticks` ticks of 0.5 s.
+    fn flying(ticks: u64) -> (AgentNode, Coordinator, Vec<Envelope>) {
+        let scenario = scenarios::Scenario::parse(FIELD, "node_unit.toml").unwrap();
+        let fleet = FleetId::new("node-unit").unwrap();
+        let mut node = AgentNode::new(&scenario, 0, &fleet, 0.05).unwrap();
+        let mut c = Coordinator {
+            stamper: Stamper::new(&fleet, sender::COORDINATOR).unwrap(),
+        };
+        c.send(
+            &mut node,
+            0.0,
+            Plan {
+                plan_version: 1,
+                uav: 0,
+                field_version: 0,
+                reason: PlanReason::Initial,
+                route: vec![[2.5, 10.5], [37.5, 10.5]],
+                critical_nodes: Vec::new(),
+                region: Region::new(),
+                length_m: 35.0,
+                energy_j: 0.0,
+            },
+        );
+        c.send(
+            &mut node,
+            0.0,
+            MissionStatus {
+                phase: MissionPhase::Running,
+                summary: None,
+            },
+        );
+        let mut out = Vec::new();
+        for tick in 1..=ticks {
+            c.clock(&mut node, tick, vec![0]);
+            assert!(node.barrier_missing().is_none());
+            node.fly_tick(&mut out).unwrap();
+        }
+        (node, c, out)
+    }
+
+    #[test]
+    fn a_repeated_clock_of_the_tick_flown_last_is_answered_with_what_closed_it() {
+        let (mut node, mut c, out) = flying(3);
+        let closed: Vec<Envelope> = out
+            .iter()
+            .filter(|e| matches!(&e.body, Body::Telemetry(t) if t.step.as_ref().is_some_and(|s| s.tick == 3)))
+            .cloned()
+            .collect();
+        assert_eq!(closed.len(), 1);
+        let before = node.published();
+        // A clock of an older tick is dropped unanswered.
+        c.clock(&mut node, 2, vec![0]);
+        let mut again = Vec::new();
+        assert!(!node.answer_repeats(&mut again).unwrap());
+        assert!(again.is_empty());
+        c.clock(&mut node, 3, vec![0]);
+        assert!(node.answer_repeats(&mut again).unwrap());
+        assert_eq!(again, closed, "the same messages, sent again");
+        assert_eq!(node.published(), before + 1, "and counted as published");
+    }
+
+    #[test]
+    fn later_clocks_without_this_uav_mean_it_was_given_up() {
+        let (mut node, mut c, _) = flying(2);
+        assert!(!node.given_up());
+        // Tick 3 lost on the way; tick 4 waits for uav-1 only.
+        c.clock(&mut node, 4, vec![1]);
+        assert!(node.given_up());
+    }
+
+    #[test]
+    fn lost_coordinator_holding_then_home_on_its_own_clock() {
+        let (mut node, _, _) = flying(8);
+        let mut out = Vec::new();
+        assert!(node.coordinator_lost(&mut out).unwrap());
+        assert_eq!(node.failsafe(), Some(Failsafe::Holding));
+        let at = node.agent().uav().position;
+        assert!(at.x > 6.0, "it flew east before: {at:?}");
+        assert!(
+            node.coordinator_back(&mut out).unwrap(),
+            "back in time: resumes"
+        );
+        assert_eq!(node.failsafe(), None);
+        assert!(node.coordinator_lost(&mut out).unwrap());
+        node.begin_return(&mut out).unwrap();
+        assert_eq!(node.failsafe(), Some(Failsafe::Returning));
+        assert_eq!(node.pace(), Some((4.0, 0.5)));
+        for _ in 0..200 {
+            if node.failsafe() != Some(Failsafe::Returning) {
+                break;
+            }
+            node.fly_alone(&mut out).unwrap();
+        }
+        assert_eq!(node.failsafe(), Some(Failsafe::Landed { home: true }));
+        let home = node.agent().uav().position;
+        assert!((home - Point::new(2.5, 10.5)).norm() <= 1.0, "{home:?}");
+        let states: Vec<FlightState> = out
+            .iter()
+            .filter_map(|e| match &e.body {
+                Body::Telemetry(t) => Some(t.state),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(states.first(), Some(&FlightState::Holding));
+        assert_eq!(states.last(), Some(&FlightState::Landed));
+        assert!(states.contains(&FlightState::Returning));
+        let summary = node.farewell(&mut out).unwrap();
+        assert_eq!(summary.failsafe, Some(Failsafe::Landed { home: true }));
+    }
+}
