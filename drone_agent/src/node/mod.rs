@@ -737,6 +737,11 @@ impl AgentNode {
     /// telemetry with the final message count and says how the mission went.
     pub fn farewell(&mut self, wire: &mut dyn Wire) -> Result<AgentRunSummary, NodeError> {
         let phase = self.ended().cloned().unwrap_or(MissionPhase::Running);
+        // The coordinator's end reached the agent after its token had gone: the
+        // mission is over, there is nothing to hold for.
+        if self.ended().is_some() && self.failsafe == Some(Failsafe::Holding) {
+            self.failsafe = None;
+        }
         let done = self.step_done(self.next_tick.saturating_sub(1), self.published() + 1, true);
         let t = telemetry(
             &self.agent,
