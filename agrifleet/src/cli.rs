@@ -156,6 +156,11 @@ pub struct CoordinatorArgs {
     /// Seconds to wait for agents to join (and for a tick to finish).
     #[arg(long, default_value_t = 60.0)]
     pub wait: f64,
+    /// Seconds an agent whose liveliness vanished mid-tick may take to come back
+    /// (a frozen process, a link down for a moment) before it counts as lost and its
+    /// cells go to the others; the fleet waits for it meanwhile.
+    #[arg(long, default_value_t = 2.0)]
+    pub rejoin_s: f64,
 }
 
 /// `agrifleet agent`.

@@ -166,6 +166,13 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
         cfg.time_factor = f;
     }
     cfg.wait_timeout = Duration::from_secs_f64(args.wait.max(0.1));
+    if !(args.rejoin_s.is_finite() && args.rejoin_s >= 0.0) {
+        bail!(
+            "--rejoin-s must be a number of seconds >= 0, not {}",
+            args.rejoin_s
+        );
+    }
+    cfg.rejoin_grace = Duration::from_secs_f64(args.rejoin_s);
     cfg.transport_name = transport_name(kind).into();
     tracing::info!(
         fleet = fleet.as_str(),

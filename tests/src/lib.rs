@@ -200,3 +200,42 @@ pub fn outcome(mut report: serde_json::Value) -> serde_json::Value {
     }
     report
 }
+
+/// The shipped orchard's text with `count` UAVs and the starts left to the
+/// coordinator.
+pub fn orchard_with(count: usize) -> String {
+    let text: String = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .text
+        .lines()
+        .filter(|l| !l.starts_with("starts = "))
+        .map(|l| {
+            if l == "count = 3" {
+                format!("count = {count}")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    assert!(
+        text.contains(&format!("count = {count}")),
+        "the orchard's fleet line moved"
+    );
+    text
+}
+
+/// Asserts that the report at `path` (JSON, from a fleet of real processes) is the
+/// one the single-process harness flies for `scenario`, timing fields aside: the
+/// same mission as without whatever the processes went through.
+pub fn assert_same_mission_as_harness(path: &Path, scenario: &scenarios::Scenario) {
+    let harness = harness::Harness::new(scenario)
+        .and_then(harness::Harness::fly)
+        .expect("the harness flies");
+    let text = std::fs::read_to_string(path).expect("the report is written");
+    let bus: serde_json::Value = serde_json::from_str(&text).expect("the report parses");
+    assert_eq!(
+        outcome(bus),
+        outcome(serde_json::to_value(&harness).expect("serialises"))
+    );
+}

@@ -4,6 +4,7 @@
 //! collision, keeping its margin from obstacles and its separation from the others.
 
 use agrifleet_tests::harness::Harness;
+use agrifleet_tests::orchard_with;
 use protocol::msg::{Body, Envelope, FlightState, Telemetry};
 use std::collections::BTreeMap;
 
@@ -122,15 +123,7 @@ fn with_the_coordinator_lost_every_uav_of_the_orchard_flies_home_and_lands() {
 /// it can fall below the radius there too); it is printed, not asserted.
 #[test]
 fn with_the_coordinator_lost_eight_uavs_in_the_orchard_fly_home_and_land() {
-    let text: String = scenarios::find_shipped("02_small_orchard")
-        .expect("shipped")
-        .text
-        .lines()
-        .filter(|l| !l.starts_with("starts = "))
-        .map(|l| if l == "count = 3" { "count = 8" } else { l })
-        .collect::<Vec<_>>()
-        .join("\n");
-    assert!(text.contains("count = 8"), "the orchard's fleet line moved");
+    let text = orchard_with(8);
     let scenario = scenarios::Scenario::parse(&text, "orchard8").expect("it loads");
     for ticks in [1, 40, 120, 250] {
         let closest = lose_coordinator_after(&scenario, ticks);

@@ -10,8 +10,9 @@
 //! failsafe: the fleet waits for it, repeats what it missed, and flies the very
 //! mission it would have flown without the fault (the report equals the harness's).
 
-use agrifleet_tests::harness::Harness;
-use agrifleet_tests::{agrifleet_bin, outcome, read_report, run, scratch, wait_status};
+use agrifleet_tests::{
+    agrifleet_bin, assert_same_mission_as_harness, read_report, run, scratch, wait_status,
+};
 use protocol::log::LogReader;
 use protocol::msg::{Body, FlightState, Telemetry};
 use std::path::Path;
@@ -306,15 +307,7 @@ fn frozen_and_continued(agent: Option<usize>, name: &str) {
         .expect("shipped")
         .load()
         .expect("loads");
-    let harness = Harness::new(&scenario)
-        .and_then(Harness::fly)
-        .expect("the harness flies");
-    let bus: serde_json::Value =
-        serde_json::from_str(&read("report.json")).expect("the report parses");
-    assert_eq!(
-        outcome(bus),
-        outcome(serde_json::to_value(&harness).expect("serialises"))
-    );
+    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
 }
 
 #[test]

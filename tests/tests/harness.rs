@@ -5,7 +5,7 @@
 //! until the first clock, so counts follow timing).
 
 use agrifleet_tests::harness::Harness;
-use agrifleet_tests::{assert_mission_targets, outcome, read_report, run, scratch};
+use agrifleet_tests::{assert_mission_targets, orchard_with, outcome, read_report, run, scratch};
 use proptest::prelude::*;
 use std::path::Path;
 use std::time::Duration;
@@ -109,15 +109,7 @@ proptest! {
 #[test]
 fn eight_uavs_on_the_orchard_fly_the_same_mission_through_the_harness_and_iceoryx2() {
     let dir = scratch("harness-orchard8");
-    let text: String = scenarios::find_shipped("02_small_orchard")
-        .expect("shipped")
-        .text
-        .lines()
-        .filter(|l| !l.starts_with("starts = "))
-        .map(|l| if l == "count = 3" { "count = 8" } else { l })
-        .collect::<Vec<_>>()
-        .join("\n");
-    assert!(text.contains("count = 8"), "the orchard's fleet line moved");
+    let text = orchard_with(8);
     let file = dir.path().join("orchard8.toml");
     std::fs::write(&file, &text).expect("writes the scenario");
     let scenario = scenarios::Scenario::load(&file).expect("the scenario loads");

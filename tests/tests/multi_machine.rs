@@ -4,8 +4,9 @@
 //! of a drone's veth set down) and healed. The tests need root and iproute2 (as
 //! `.ci/run` has): where namespaces cannot be made they fail, saying why.
 
-use agrifleet_tests::harness::Harness;
-use agrifleet_tests::{agrifleet_bin, outcome, read_report, scratch, wait_status};
+use agrifleet_tests::{
+    agrifleet_bin, assert_same_mission_as_harness, read_report, scratch, wait_status,
+};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -254,15 +255,7 @@ fn a_link_cut_and_healed_in_time_changes_nothing() {
         .expect("shipped")
         .load()
         .expect("loads");
-    let harness = Harness::new(&scenario)
-        .and_then(Harness::fly)
-        .expect("the harness flies");
-    let bus: serde_json::Value =
-        serde_json::from_str(&read("report.json")).expect("the report parses");
-    assert_eq!(
-        outcome(bus),
-        outcome(serde_json::to_value(&harness).expect("serialises"))
-    );
+    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
 }
 
 /// uav-1's link cut for good: it holds, flies home after its 2 s failsafe, lands and

@@ -438,27 +438,7 @@ impl EarlyReports {
                 emit(out, agent, &held, t0, &mut Emitted::default(), &self.names)?;
             }
         }
-        due.sort_by_key(report_key);
-        for env in due {
-            let key = report_key(&env);
-            let Some(report) = report_input(&env, &self.names, self.grid) else {
-                continue;
-            };
-            let e = handle(out, agent, AgentInput::Report(report), t0, &self.names)?;
-            if !self.acked.contains(&key) {
-                out.send(
-                    t0,
-                    ReportApplied {
-                        uav: me,
-                        report: MessageRef::to(&env.header),
-                        via_field_version: None,
-                        replanned: e.replanned,
-                    },
-                )?;
-            }
-            let seq = self.applied.entry(key.0).or_insert(key.1);
-            *seq = (*seq).max(key.1);
-        }
+        self.apply_in_order(agent, out, due, t0)?;
         *self = Self {
             names: std::mem::take(&mut self.names),
             grid: self.grid,
@@ -482,7 +462,6 @@ impl EarlyReports {
         out: &mut Out<'_>,
         sim_s: f64,
     ) -> Result<(), NodeError> {
-        let me = agent.config().uav;
         if self.snapshot.take().is_some() {
             self.since_snapshot.clear();
             let held = std::mem::take(&mut self.held);
@@ -508,6 +487,19 @@ impl EarlyReports {
             }
             due.extend(std::mem::take(m).into_values());
         }
+        self.apply_in_order(agent, out, due, sim_s)
+    }
+
+    /// Applies `due` in barrier order at `sim_s`, acknowledging each report not
+    /// acknowledged yet, and counts them applied.
+    fn apply_in_order(
+        &mut self,
+        agent: &mut Agent,
+        out: &mut Out<'_>,
+        mut due: Vec<Envelope>,
+        sim_s: f64,
+    ) -> Result<(), NodeError> {
+        let me = agent.config().uav;
         due.sort_by_key(report_key);
         for env in due {
             let key = report_key(&env);
@@ -515,15 +507,17 @@ impl EarlyReports {
                 continue;
             };
             let e = handle(out, agent, AgentInput::Report(report), sim_s, &self.names)?;
-            out.send(
-                sim_s,
-                ReportApplied {
-                    uav: me,
-                    report: MessageRef::to(&env.header),
-                    via_field_version: None,
-                    replanned: e.replanned,
-                },
-            )?;
+            if !self.acked.contains(&key) {
+                out.send(
+                    sim_s,
+                    ReportApplied {
+                        uav: me,
+                        report: MessageRef::to(&env.header),
+                        via_field_version: None,
+                        replanned: e.replanned,
+                    },
+                )?;
+            }
             let seq = self.applied.entry(key.0).or_insert(key.1);
             *seq = (*seq).max(key.1);
         }

@@ -506,7 +506,17 @@ impl AgentNode {
             self.failsafe = Some(Failsafe::Landed { home: false });
             tracing::warn!(uav = self.me, sim_s = self.sim_s, at = ?self.agent.uav().position, "failsafe: no way home in time; landed where it is");
         }
-        let done = self.step_done(step.tick, self.published(), false);
+        self.close_tick(wire, step.tick, covered)
+    }
+
+    /// Closes `tick` with its telemetry (the cells `covered` in it) and counts it.
+    fn close_tick(
+        &mut self,
+        wire: &mut dyn Wire,
+        tick: u64,
+        covered: Vec<Cell>,
+    ) -> Result<(), NodeError> {
+        let done = self.step_done(tick, self.published(), false);
         let t = telemetry(
             &self.agent,
             &self.metrics,
@@ -609,20 +619,8 @@ impl AgentNode {
         self.apply_barrier(wire, &step, t0)?;
         let covered = self.fly(wire, &step, t0)?;
         self.sim_s = t0 + step.step_s;
-        let done = self.step_done(step.tick, self.published(), false);
-        let t = telemetry(
-            &self.agent,
-            &self.metrics,
-            covered,
-            self.altitude_m,
-            self.flight_state(),
-            Some(done),
-        );
-        let mut out = Self::out(&mut self.stamper, wire);
-        out.send(self.sim_s, t)?;
+        self.close_tick(wire, step.tick, covered)?;
         self.last_tick = kept;
-        self.ticks += 1;
-        self.next_tick += 1;
         Ok(())
     }
 
