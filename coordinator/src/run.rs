@@ -176,7 +176,7 @@ pub fn run(
         wall_start.elapsed().as_secs_f64(),
     )?;
     bus.drain(&mut mission, cfg)?;
-    let messages_published = out.published() + mission.agents_published();
+    let messages_published = out.published().saturating_add(mission.agents_published());
     let messages_logged = match recorder {
         Some(r) => {
             r.wait_logged(messages_published, cfg.drain_timeout);

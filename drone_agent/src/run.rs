@@ -364,7 +364,10 @@ fn fly_home(
     stop: &AtomicBool,
 ) -> Result<AgentRunSummary, RunError> {
     node.begin_return(bus)?;
-    let factor = node.pace().map_or(1.0, |(f, _)| f);
+    // The pace came from the bus: never slower than real time (a drone flies home in
+    // real time at least), and a simulated instant that cannot be a wall time is no
+    // reason to wait.
+    let factor = node.pace().map_or(1.0, |(f, _)| f).max(1.0);
     let (began, sim0) = (Instant::now(), node.sim_s());
     while node.failsafe() == Some(Failsafe::Returning) {
         if stop.load(Ordering::Relaxed) {
@@ -373,8 +376,8 @@ fn fly_home(
         inputs.pump(node, Duration::ZERO)?;
         inputs.read_peers(node)?;
         node.fly_alone(bus)?;
-        if factor.is_finite() {
-            let due = began + Duration::from_secs_f64((node.sim_s() - sim0) / factor);
+        if let Ok(ahead) = Duration::try_from_secs_f64((node.sim_s() - sim0) / factor) {
+            let due = began + ahead;
             while let Some(left) = due.checked_duration_since(Instant::now()) {
                 inputs.pump(node, left.min(Duration::from_millis(50)))?;
             }

@@ -141,13 +141,12 @@ impl Mission {
         self.expect(Stage::Over, "finish")?;
         out.send(self.sim_s, Body::Coverage(self.coverage_message()))?;
         let fraction = self.coverage_fraction();
-        let collisions = self.uav_collisions
-            + self
-                .agents
+        let collisions = self.uav_collisions.saturating_add(total(
+            self.agents
                 .values()
                 .filter_map(step_of)
-                .map(|s| s.collisions)
-                .sum::<u64>();
+                .map(|s| s.collisions),
+        ));
         if self.failure.is_none() && collisions > 0 {
             self.failure = Some(format!(
                 "{collisions} collisions (contact with an obstacle, or two UAVs closer than {:.2} m)",
@@ -169,9 +168,11 @@ impl Mission {
                 .fold(f64::INFINITY, f64::min),
             max_turn_rad: steps().map(|s| s.max_turn_rad).fold(0.0, f64::max),
             per_uav: self.agents.values().map(|a| self.uav_summary(a)).collect(),
-            replans: self.global_replans + steps().map(|s| s.replans).sum::<u64>(),
-            obstacle_reports: steps().map(|s| s.obstacle_reports).sum(),
-            messages_published: published + 2,
+            replans: self
+                .global_replans
+                .saturating_add(total(steps().map(|s| s.replans))),
+            obstacle_reports: total(steps().map(|s| s.obstacle_reports)),
+            messages_published: published.saturating_add(2),
             sim_duration_s: self.sim_s,
             wall_s,
         };
@@ -230,14 +231,10 @@ impl Mission {
     /// Messages the agents published: each one's final count, or for one that never
     /// sent it (it vanished) the count its last telemetry gave plus that telemetry.
     pub fn agents_published(&self) -> u64 {
-        self.agents
-            .values()
-            .map(|a| {
-                a.final_count.unwrap_or_else(|| {
-                    step_of(a).map_or(0, |s| s.messages_published.saturating_add(1))
-                })
-            })
-            .sum()
+        total(self.agents.values().map(|a| {
+            a.final_count
+                .unwrap_or_else(|| step_of(a).map_or(0, |s| s.messages_published.saturating_add(1)))
+        }))
     }
 
     /// The report. Totals are the ones the final status gave; the per-UAV lines and
@@ -286,12 +283,12 @@ impl Mission {
             margin_m: fleet.safety_margin_m,
             max_turn_rad: summary.max_turn_rad,
             max_turn_limit_rad: fleet.max_turn_rad(),
-            stop_turns: self
-                .agents
-                .values()
-                .filter_map(step_of)
-                .map(|s| s.stop_turns)
-                .sum(),
+            stop_turns: total(
+                self.agents
+                    .values()
+                    .filter_map(step_of)
+                    .map(|s| s.stop_turns),
+            ),
             min_separation_m: self.closest.map(|c| c.distance_m).and_then(finite),
             separation_radius_m: self.scenario.planner().idstar.separation_radius_m,
             per_uav: self.agents.values().map(|a| self.uav_report(a)).collect(),
@@ -327,4 +324,10 @@ impl Mission {
             messages_published: a.final_count.unwrap_or(0),
         }
     }
+}
+
+/// The sum of counts that agents put in their telemetry: bytes from the bus, so it
+/// saturates instead of wrapping (release) or panicking (debug) on absurd values.
+fn total(counts: impl Iterator<Item = u64>) -> u64 {
+    counts.fold(0, u64::saturating_add)
 }
