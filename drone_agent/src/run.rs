@@ -68,6 +68,12 @@ pub enum RunError {
     /// The coordinator's liveliness token vanished mid-mission.
     #[error("the coordinator vanished at sim time {0:.2} s")]
     CoordinatorLost(f64),
+    /// The mission was under way without this UAV when the agent started (it was
+    /// restarted, or started late): an agent cannot join a mission in flight yet.
+    #[error(
+        "the mission is under way without uav-{0} (at tick {1}); a restarted or late agent cannot join it"
+    )]
+    Late(UavId, u64),
     /// Asked to stop (signal).
     #[error("stopped")]
     Stopped,
@@ -286,6 +292,9 @@ fn fly(
         coordinator.follow(&mut node, bus)?;
         if coordinator.failsafe_due(cfg.failsafe) || given_up(&mut node, bus)? {
             return fly_home(&mut node, bus, &inputs, stop);
+        }
+        if let Some(tick) = node.late() {
+            return Err(RunError::Late(me, tick));
         }
         // The mission ended: send the last telemetry with the message count and stop.
         if node.ended().is_some() {

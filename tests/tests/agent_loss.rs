@@ -1,5 +1,6 @@
 //! An agent killed mid-mission: the coordinator sees its liveliness token vanish,
-//! hands its uncovered cells to the others, and the mission still completes.
+//! hands its uncovered cells to the others, and the mission still completes; the agent
+//! restarted says it cannot join the mission in flight.
 
 use agrifleet_tests::{agrifleet_bin, read_report, scratch, wait_status};
 use std::process::{Command, Stdio};
@@ -89,6 +90,35 @@ fn killed_agent_is_replaced_and_coverage_completes() {
     std::thread::sleep(Duration::from_secs(4));
     agents[1].kill().expect("SIGKILL uav-1");
     let _ = agents[1].wait();
+    // Restarted, it finds the mission under way without it and says so (it cannot
+    // join a mission in flight yet) instead of waiting for a first tick forever.
+    let restarted = Command::new(agrifleet_bin())
+        .args([
+            "agent",
+            "--id",
+            "1",
+            "--scenario",
+            "02_small_orchard",
+            "--fleet",
+            &fleet,
+            "--transport",
+            "zenoh",
+            "--mode",
+            "client",
+            "--connect",
+            &endpoint,
+            "--lease-ms",
+            "1000",
+        ])
+        .current_dir(dir.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("agent restarts");
+    let out = agrifleet_tests::wait_output(restarted, Duration::from_secs(60), "restarted uav-1");
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{said}");
+    assert!(said.contains("under way without uav-1"), "{said}");
 
     let status = wait_status(&mut coordinator, Duration::from_secs(600));
     for (i, a) in agents.iter_mut().enumerate() {

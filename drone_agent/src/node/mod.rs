@@ -371,6 +371,17 @@ impl AgentNode {
                 .any(|(_, (_, step))| !step.barrier.agents.contains(&me))
     }
 
+    /// Whether a mission is under way without this agent, which has flown nothing: a
+    /// clock of a later tick than the first came (it was restarted, or started late;
+    /// tick 2 is never released before every agent has flown tick 1). It cannot
+    /// join such a mission.
+    pub fn late(&self) -> Option<u64> {
+        if self.next_tick != 1 {
+            return None;
+        }
+        self.inbox.clocks.keys().copied().find(|t| *t > 1)
+    }
+
     /// The failsafe the agent is in, if any.
     pub fn failsafe(&self) -> Option<Failsafe> {
         self.failsafe
@@ -912,6 +923,22 @@ max_sim_s = 60.0
         assert!(node.answer_repeats(&mut again).unwrap());
         assert_eq!(again, closed, "the same messages, sent again");
         assert_eq!(node.published(), before + 1, "and counted as published");
+    }
+
+    #[test]
+    fn an_agent_that_flew_nothing_sees_a_mission_under_way_without_it() {
+        let scenario = scenarios::Scenario::parse(FIELD, "node_unit.toml").unwrap();
+        let fleet = FleetId::new("node-unit").unwrap();
+        let mut node = AgentNode::new(&scenario, 0, &fleet, 0.05).unwrap();
+        let mut c = Coordinator {
+            stamper: Stamper::new(&fleet, sender::COORDINATOR).unwrap(),
+        };
+        c.clock(&mut node, 1, vec![0, 1]);
+        assert_eq!(node.late(), None, "its first tick");
+        c.clock(&mut node, 40, vec![0, 1]);
+        assert_eq!(node.late(), Some(40));
+        let (flown, _, _) = flying(1);
+        assert_eq!(flown.late(), None);
     }
 
     #[test]
