@@ -102,13 +102,13 @@ fn orchard() -> scenarios::Scenario {
         .expect("it loads")
 }
 
-/// The shipped orchard, lost at 17 instants from its first tick to its end (about 600
-/// ticks): the three UAVs also keep their separation radius on the way.
+/// The shipped orchard, lost at 19 instants from its first tick to its last (it flies
+/// 937): the three UAVs also keep their separation radius on the way.
 #[test]
 fn with_the_coordinator_lost_every_uav_of_the_orchard_flies_home_and_lands() {
     let scenario = orchard();
     let radius = scenario.planner().idstar.separation_radius_m;
-    for ticks in (1..=600).step_by(37) {
+    for ticks in (1..=937).step_by(52) {
         let closest = lose_coordinator_after(&scenario, ticks);
         eprintln!("lost after tick {ticks}: closest UAVs in the air {closest:.2} m");
         assert!(
