@@ -340,6 +340,26 @@ pub struct Latency {
     /// pool flights ([`pooled`]); not written out.
     #[serde(skip)]
     pub each: Vec<Application>,
+    /// Reports a tick barrier named, with the peers that had to apply them before
+    /// that tick: how many were applied by all of those peers.
+    pub named_by_a_barrier: u64,
+    /// Reports a barrier named that some peer of that tick did not acknowledge, and
+    /// why.
+    pub not_applied: Vec<NotApplied>,
+}
+
+/// An obstacle report a peer had to apply and did not acknowledge.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct NotApplied {
+    /// `sender#seq` of the report.
+    pub report: String,
+    /// The first tick whose barrier named it.
+    pub tick: u64,
+    /// The peer.
+    pub uav: UavId,
+    /// Why: the peer never closed that tick (it was lost), or it closed the tick
+    /// without acknowledging the report.
+    pub why: String,
 }
 
 /// How many of the slowest applications [`Latency::slowest`] keeps.
@@ -463,7 +483,67 @@ pub fn latency(messages: &[LogMessage]) -> Latency {
     out.reports_applied = applied.len() as u64;
     out.each = each;
     summarise(&mut out);
+    check_applied(messages, &mut out);
     out
+}
+
+/// Which peers had to apply each report, from the tick barriers: a barrier names a
+/// reporter's reports up to a sequence number, and every other agent of that tick
+/// applies them before it flies it. Fills [`Latency::named_by_a_barrier`] and
+/// [`Latency::not_applied`].
+fn check_applied(messages: &[LogMessage], out: &mut Latency) {
+    let mut barriers: Vec<(u64, &protocol::msg::Barrier)> = Vec::new();
+    let mut closed: BTreeSet<(UavId, u64)> = BTreeSet::new();
+    let mut acked: BTreeSet<(UavId, &MessageRef)> = BTreeSet::new();
+    let mut reports: Vec<(UavId, MessageRef)> = Vec::new();
+    for m in messages {
+        match &m.envelope.body {
+            Body::Clock(c) => {
+                if let Some(step) = &c.step
+                    && barriers.last().is_none_or(|(t, _)| *t < step.tick)
+                {
+                    barriers.push((step.tick, &step.barrier));
+                }
+            }
+            Body::Telemetry(t) => {
+                if let Some(s) = &t.step {
+                    closed.insert((t.uav, s.tick));
+                }
+            }
+            Body::ReportApplied(a) => {
+                acked.insert((a.uav, &a.report));
+            }
+            Body::ObstacleReport(r) => {
+                reports.push((r.reporter, MessageRef::to(&m.envelope.header)))
+            }
+            _ => {}
+        }
+    }
+    for (reporter, key) in &reports {
+        let Some((tick, barrier)) = barriers.iter().find(|(_, b)| {
+            b.reports
+                .iter()
+                .any(|(u, upto)| u == reporter && *upto >= key.seq)
+        }) else {
+            continue;
+        };
+        out.named_by_a_barrier += 1;
+        for &peer in barrier.agents.iter().filter(|u| **u != *reporter) {
+            if acked.contains(&(peer, key)) {
+                continue;
+            }
+            out.not_applied.push(NotApplied {
+                report: format!("{}#{}", key.sender, key.seq),
+                tick: *tick,
+                uav: peer,
+                why: if closed.contains(&(peer, *tick)) {
+                    "closed the tick without acknowledging it".into()
+                } else {
+                    "never closed that tick (lost)".into()
+                },
+            });
+        }
+    }
 }
 
 /// Fills the statistics and the slowest applications of `l` from `l.each`.
@@ -731,6 +811,20 @@ pub fn latency_text(l: &Latency) -> String {
         "  {} obstacle reports, {} applied by some agent; {} applications ({} made the agent replan), {} naming reports not in the log",
         l.reports, l.reports_applied, l.applications, l.replanned, l.unmatched_applications
     );
+    let missed: BTreeSet<&str> = l.not_applied.iter().map(|n| n.report.as_str()).collect();
+    let _ = writeln!(
+        s,
+        "  {} of {} reports a tick barrier named were applied by every peer of that tick",
+        l.named_by_a_barrier - missed.len() as u64,
+        l.named_by_a_barrier
+    );
+    for n in &l.not_applied {
+        let _ = writeln!(
+            s,
+            "    {} not applied by uav-{} (tick {}): {}",
+            n.report, n.uav, n.tick, n.why
+        );
+    }
     let _ = writeln!(s, "  all applications     {}", stats_text(&l.all_ms));
     let _ = writeln!(s, "  direct from the peer {}", stats_text(&l.direct_ms));
     let _ = writeln!(

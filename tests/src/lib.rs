@@ -239,3 +239,27 @@ pub fn assert_same_mission_as_harness(path: &Path, scenario: &scenarios::Scenari
         outcome(serde_json::to_value(&harness).expect("serialises"))
     );
 }
+
+/// What `agrifleet inspect --json` says of the reports of the log `log` (in `dir`)
+/// that a tick barrier named: how many, and the peers of that tick that did not
+/// acknowledge one, as (report, uav, why).
+pub fn reports_not_applied(dir: &Path, log: &str) -> (u64, Vec<(String, u64, String)>) {
+    let out = run(dir, &["inspect", log, "--json"], Duration::from_secs(120));
+    assert!(out.status.success(), "inspect {log} failed");
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("inspect prints JSON");
+    let l = &v["latency"];
+    let named = l["named_by_a_barrier"].as_u64().expect("a count");
+    let missing = l["not_applied"]
+        .as_array()
+        .expect("a list")
+        .iter()
+        .map(|n| {
+            (
+                n["report"].as_str().unwrap_or_default().to_string(),
+                n["uav"].as_u64().unwrap_or(u64::MAX),
+                n["why"].as_str().unwrap_or_default().to_string(),
+            )
+        })
+        .collect();
+    (named, missing)
+}

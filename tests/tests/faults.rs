@@ -11,7 +11,8 @@
 //! mission it would have flown without the fault (the report equals the harness's).
 
 use agrifleet_tests::{
-    agrifleet_bin, assert_same_mission_as_harness, read_report, run, scratch, wait_status,
+    agrifleet_bin, assert_same_mission_as_harness, read_report, reports_not_applied, run, scratch,
+    wait_status,
 };
 use protocol::log::LogReader;
 use protocol::msg::{Body, FlightState, Telemetry};
@@ -308,6 +309,12 @@ fn frozen_and_continued(agent: Option<usize>, name: &str) {
         .load()
         .expect("loads");
     assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+    let (named, missing) = reports_not_applied(dir.path(), "fleet.mcap");
+    assert!(named > 0, "the orchard's reports reach the barriers");
+    assert!(
+        missing.is_empty(),
+        "every report applied by every peer: {missing:?}"
+    );
 }
 
 #[test]

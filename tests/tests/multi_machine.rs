@@ -5,7 +5,8 @@
 //! `.ci/run` has): where namespaces cannot be made they fail, saying why.
 
 use agrifleet_tests::{
-    agrifleet_bin, assert_same_mission_as_harness, read_report, scratch, wait_status,
+    agrifleet_bin, assert_same_mission_as_harness, read_report, reports_not_applied, scratch,
+    wait_status,
 };
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -256,6 +257,12 @@ fn a_link_cut_and_healed_in_time_changes_nothing() {
         .load()
         .expect("loads");
     assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+    let (named, missing) = reports_not_applied(dir.path(), "fleet.mcap");
+    assert!(named > 0, "the orchard's reports reach the barriers");
+    assert!(
+        missing.is_empty(),
+        "every report applied by every peer: {missing:?}"
+    );
 }
 
 /// uav-1's link cut for good: it holds, flies home after its 2 s failsafe, lands and
@@ -300,4 +307,12 @@ fn a_drone_cut_off_past_its_failsafe_lands_and_the_others_cover_its_cells() {
         .map(|u| u.uav)
         .collect();
     assert_eq!(lost, vec![1]);
+    // Every report a barrier named was applied by every peer but the one cut off.
+    let (_, missing) = reports_not_applied(dir.path(), "fleet.mcap");
+    assert!(
+        missing
+            .iter()
+            .all(|(_, uav, why)| *uav == 1 && why.contains("lost")),
+        "{missing:?}"
+    );
 }
