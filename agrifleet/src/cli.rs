@@ -10,7 +10,13 @@ use std::path::PathBuf;
 #[command(name = "agrifleet", version, about, long_about = None)]
 pub struct Cli {
     /// Log filter (tracing EnvFilter syntax), e.g. `info` or `warn,coordinator=debug`.
-    #[arg(long, global = true, env = "AGRIFLEET_LOG", default_value = "info")]
+    /// The default keeps zenoh's own start and close lines out of a normal run.
+    #[arg(
+        long,
+        global = true,
+        env = "AGRIFLEET_LOG",
+        default_value = "info,zenoh=warn"
+    )]
     pub log_level: String,
     /// The subcommand.
     #[command(subcommand)]
