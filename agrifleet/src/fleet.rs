@@ -140,11 +140,24 @@ fn limit_fleet(scenario: Scenario, n: Option<usize>) -> Result<Scenario> {
     }
 }
 
+/// The shortest wait for peers a process takes.
+const MIN_WAIT: Duration = Duration::from_millis(100);
+
+/// A number of seconds from the command line: finite, at least 0, at most a day.
+fn seconds(flag: &str, value: f64) -> Result<Duration> {
+    if !(value.is_finite() && (0.0..=86_400.0).contains(&value)) {
+        bail!("{flag} must be a number of seconds from 0 to 86400, not {value:?}");
+    }
+    Ok(Duration::from_secs_f64(value))
+}
+
 /// `agrifleet coordinator`.
 pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
     // Before the bus starts its threads, so they inherit it.
     let short = protocol::sched::prefer_short_slices();
     tracing::debug!(short, "short time slices");
+    let wait = seconds("--wait", args.wait)?.max(MIN_WAIT);
+    let rejoin_grace = seconds("--rejoin-s", args.rejoin_s)?;
     let scenario = limit_fleet(load_scenario(&args.scenario)?, args.agents)?;
     let fleet = fleet_id(&args.bus, Some(&scenario))?;
     let kind = transport_kind(&args.bus, Some(&scenario));
@@ -154,7 +167,7 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
         &fleet,
         ZenohMode::Router,
         scenario.fleet().starts.len(),
-        Some(Duration::from_secs_f64(args.wait.max(0.1))),
+        Some(wait),
     )?;
     let mut cfg = coordinator::run::CoordinatorRunConfig::new(scenario, fleet.clone());
     cfg.log = args.log.clone();
@@ -165,14 +178,8 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
     if let Some(f) = args.time_factor {
         cfg.time_factor = f;
     }
-    cfg.wait_timeout = Duration::from_secs_f64(args.wait.max(0.1));
-    if !(args.rejoin_s.is_finite() && args.rejoin_s >= 0.0) {
-        bail!(
-            "--rejoin-s must be a number of seconds >= 0, not {}",
-            args.rejoin_s
-        );
-    }
-    cfg.rejoin_grace = Duration::from_secs_f64(args.rejoin_s);
+    cfg.wait_timeout = wait;
+    cfg.rejoin_grace = rejoin_grace;
     cfg.transport_name = transport_name(kind).into();
     tracing::info!(
         fleet = fleet.as_str(),
@@ -195,13 +202,14 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
 
 /// `agrifleet agent`.
 pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
+    let wait = seconds("--wait", args.wait)?.max(MIN_WAIT);
+    let failsafe = seconds("--failsafe-s", args.failsafe_s)?;
     let short = protocol::sched::prefer_short_slices();
     tracing::debug!(short, "short time slices");
     let local = args.scenario.as_deref().map(load_scenario).transpose()?;
     let fleet = fleet_id(&args.bus, local.as_ref())?;
     let kind = transport_kind(&args.bus, local.as_ref());
     let uavs = local.as_ref().map_or(16, |s| s.fleet().starts.len());
-    let wait = Duration::from_secs_f64(args.wait.max(0.1));
     let bus = open_bus(&args.bus, kind, &fleet, ZenohMode::Peer, uavs, Some(wait))?;
     let stop = stop_flag();
     let scenario = match local {
@@ -211,15 +219,9 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
             fetch_scenario(bus.as_ref(), &fleet, wait)?
         }
     };
-    if !(args.failsafe_s.is_finite() && args.failsafe_s >= 0.0) {
-        bail!(
-            "--failsafe-s must be a number of seconds >= 0, not {}",
-            args.failsafe_s
-        );
-    }
     let mut cfg = drone_agent::run::AgentRunConfig::new(scenario, args.id, fleet);
     cfg.wait_timeout = wait;
-    cfg.failsafe = Duration::from_secs_f64(args.failsafe_s);
+    cfg.failsafe = failsafe;
     cfg.log = args.log.clone();
     let summary = drone_agent::run::run(bus.clone(), &cfg, &stop)?;
     Ok(match (summary.failsafe, summary.phase) {

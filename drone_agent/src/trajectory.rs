@@ -492,26 +492,29 @@ impl Trajectory {
 
     /// The points of [`Self::samples`], without headings and curvatures (cheaper).
     pub fn sample_points(&self, s0: f64, s1: f64, step: f64) -> Vec<Point> {
-        let (s0, s1) = (s0.max(0.0), s1.min(self.length()));
-        if s1 < s0 || step <= 0.0 {
-            return Vec::new();
-        }
-        let n = ((s1 - s0) / step).ceil().max(1.0) as usize;
-        (0..=n)
-            .map(|i| self.point_at(s0 + (s1 - s0) * i as f64 / n as f64))
+        self.sample_arcs(s0, s1, step)
+            .map(|s| self.point_at(s))
             .collect()
     }
 
     /// Samples every `step` metres from `s0` to `s1` (both included).
     pub fn samples(&self, s0: f64, s1: f64, step: f64) -> Vec<TrajectorySample> {
-        let (s0, s1) = (s0.max(0.0), s1.min(self.length()));
-        if s1 < s0 || step <= 0.0 {
-            return Vec::new();
-        }
-        let n = ((s1 - s0) / step).ceil().max(1.0) as usize;
-        (0..=n)
-            .map(|i| self.sample(s0 + (s1 - s0) * i as f64 / n as f64))
+        self.sample_arcs(s0, s1, step)
+            .map(|s| self.sample(s))
             .collect()
+    }
+
+    /// Evenly spaced arc lengths at most `step` apart from `s0` to `s1` (both
+    /// included, clamped to the trajectory); none for an empty range or step.
+    fn sample_arcs(&self, s0: f64, s1: f64, step: f64) -> impl Iterator<Item = f64> {
+        let (s0, s1) = (s0.max(0.0), s1.min(self.length()));
+        let n = if s1 < s0 || step <= 0.0 {
+            None
+        } else {
+            Some(((s1 - s0) / step).ceil().max(1.0) as usize)
+        };
+        n.into_iter()
+            .flat_map(move |n| (0..=n).map(move |i| s0 + (s1 - s0) * i as f64 / n as f64))
     }
 
     /// The part from arc length `s` to the end, as a new trajectory starting at 0.

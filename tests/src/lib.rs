@@ -263,3 +263,99 @@ pub fn reports_not_applied(dir: &Path, log: &str) -> (u64, Vec<(String, u64, Str
         .collect();
     (named, missing)
 }
+
+/// A free TCP port on loopback.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+/// The shipped orchard's processes over zenoh on one machine: a coordinator routing
+/// on `endpoint` and agents connecting to it as clients, in `dir`, each writing its
+/// process log to `<name>.log` there, every lease 1 s.
+pub struct OrchardFleet<'a> {
+    /// The test's directory.
+    pub dir: &'a Path,
+    /// Fleet id.
+    pub fleet: &'a str,
+    /// zenoh endpoint of the coordinator, e.g. `tcp/127.0.0.1:7447`.
+    pub endpoint: &'a str,
+}
+
+impl OrchardFleet<'_> {
+    fn spawn(&self, name: &str, args: &[&str]) -> Child {
+        let log = std::fs::File::create(self.dir.join(format!("{name}.log"))).expect("log file");
+        Command::new(agrifleet_bin())
+            .args(args)
+            .current_dir(self.dir)
+            .stdout(Stdio::null())
+            .stderr(log)
+            .spawn()
+            .unwrap_or_else(|e| panic!("{name} starts: {e}"))
+    }
+
+    /// Starts the coordinator with `extra` arguments.
+    pub fn coordinator(&self, extra: &[&str]) -> Child {
+        let mut args = vec![
+            "coordinator",
+            "--scenario",
+            "02_small_orchard",
+            "--fleet",
+            self.fleet,
+            "--transport",
+            "zenoh",
+            "--mode",
+            "router",
+            "--listen",
+            self.endpoint,
+            "--lease-ms",
+            "1000",
+        ];
+        args.extend_from_slice(extra);
+        self.spawn("coordinator", &args)
+    }
+
+    /// Starts the agent of `uav`, logging to `log_name.log`, with `extra` arguments.
+    pub fn agent(&self, uav: u32, log_name: &str, extra: &[&str]) -> Child {
+        let id = uav.to_string();
+        let mut args = vec![
+            "agent",
+            "--id",
+            &id,
+            "--scenario",
+            "02_small_orchard",
+            "--fleet",
+            self.fleet,
+            "--transport",
+            "zenoh",
+            "--mode",
+            "client",
+            "--connect",
+            self.endpoint,
+            "--lease-ms",
+            "1000",
+        ];
+        args.extend_from_slice(extra);
+        self.spawn(log_name, &args)
+    }
+
+    /// Waits (at most 60 s) until `n` agents joined the coordinator, failing at once,
+    /// with its log, if it exits first.
+    pub fn wait_joined(&self, coordinator: &mut Child, n: usize) {
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let text =
+                std::fs::read_to_string(self.dir.join("coordinator.log")).unwrap_or_default();
+            if text.matches("agent joined").count() >= n {
+                return;
+            }
+            if let Ok(Some(s)) = coordinator.try_wait() {
+                panic!("the coordinator exited ({s}) before the fleet flew:\n{text}");
+            }
+            assert!(Instant::now() < deadline, "agents never joined:\n{text}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}

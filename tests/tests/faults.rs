@@ -11,27 +11,21 @@
 //! mission it would have flown without the fault (the report equals the harness's).
 
 use agrifleet_tests::{
-    agrifleet_bin, assert_same_mission_as_harness, read_report, reports_not_applied, run, scratch,
-    wait_status,
+    OrchardFleet, assert_same_mission_as_harness, free_port, read_report, reports_not_applied, run,
+    scratch, wait_status,
 };
 use protocol::log::LogReader;
 use protocol::msg::{Body, FlightState, Telemetry};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+/// The lease every process of [`OrchardFleet`] takes.
 const LEASE_MS: u64 = 1000;
 const FAILSAFE_S: u64 = 2;
 const UAVS: u32 = 3;
 const TIME_FACTOR: f64 = 20.0;
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("a free port")
-}
 
 /// One fleet at a time: fleets in parallel on a small machine would stretch the
 /// timings the tests check.
@@ -42,81 +36,33 @@ static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 /// once they fly.
 fn start_fleet(dir: &Path, fleet: &str) -> (Child, Vec<Child>) {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let log = |name: &str| std::fs::File::create(dir.join(format!("{name}.log"))).expect("log");
-    let lease = LEASE_MS.to_string();
-    let coordinator = Command::new(agrifleet_bin())
-        .args([
-            "coordinator",
-            "--scenario",
-            "02_small_orchard",
-            "--fleet",
-            fleet,
-            "--transport",
-            "zenoh",
-            "--mode",
-            "router",
-            "--listen",
-            &endpoint,
-            "--lease-ms",
-            &lease,
-            "--time-factor",
-            &TIME_FACTOR.to_string(),
-            "--log",
-            "fleet.mcap",
-            "--report",
-            "report.json",
-        ])
-        .current_dir(dir)
-        .stdout(Stdio::null())
-        .stderr(log("coordinator"))
-        .spawn()
-        .expect("coordinator starts");
+    let f = OrchardFleet {
+        dir,
+        fleet,
+        endpoint: &endpoint,
+    };
+    let time_factor = TIME_FACTOR.to_string();
+    let mut coordinator = f.coordinator(&[
+        "--time-factor",
+        &time_factor,
+        "--log",
+        "fleet.mcap",
+        "--report",
+        "report.json",
+    ]);
+    let failsafe = FAILSAFE_S.to_string();
     let agents = (0..UAVS)
         .map(|id| {
-            Command::new(agrifleet_bin())
-                .args([
-                    "agent",
-                    "--id",
-                    &id.to_string(),
-                    "--scenario",
-                    "02_small_orchard",
-                    "--fleet",
-                    fleet,
-                    "--transport",
-                    "zenoh",
-                    "--mode",
-                    "client",
-                    "--connect",
-                    &endpoint,
-                    "--lease-ms",
-                    &lease,
-                    "--failsafe-s",
-                    &FAILSAFE_S.to_string(),
-                    "--log",
-                    &format!("uav-{id}.mcap"),
-                ])
-                .current_dir(dir)
-                .stdout(Stdio::null())
-                .stderr(log(&format!("uav-{id}")))
-                .spawn()
-                .expect("agent starts")
+            let log = format!("uav-{id}.mcap");
+            f.agent(
+                id,
+                &format!("uav-{id}"),
+                &["--failsafe-s", &failsafe, "--log", &log],
+            )
         })
         .collect();
     // Flying: every agent joined, then a few seconds (about 60 simulated) more.
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let mut coordinator = coordinator;
-    loop {
-        if let Ok(Some(s)) = coordinator.try_wait() {
-            let text = std::fs::read_to_string(dir.join("coordinator.log")).unwrap_or_default();
-            panic!("the coordinator exited ({s}) before the fleet flew:\n{text}");
-        }
-        let text = std::fs::read_to_string(dir.join("coordinator.log")).unwrap_or_default();
-        if text.matches("agent joined").count() >= UAVS as usize {
-            break;
-        }
-        assert!(Instant::now() < deadline, "agents never joined:\n{text}");
-        std::thread::sleep(Duration::from_millis(100));
-    }
+    f.wait_joined(&mut coordinator, UAVS as usize);
     std::thread::sleep(Duration::from_secs(3));
     (coordinator, agents)
 }

@@ -161,6 +161,7 @@ impl Body {
             Body::Plan(p) => p.validate(),
             Body::FieldMap(m) => m.validate(),
             Body::Telemetry(t) => t.validate(),
+            Body::Clock(c) => c.validate(),
             Body::Coverage(c) => c.validate(),
             _ => Ok(()),
         }
@@ -457,7 +458,8 @@ pub struct StepDone {
 }
 
 impl Telemetry {
-    /// Battery must be a fraction.
+    /// Battery must be a fraction; where the UAV is and how it moves, finite numbers
+    /// (peers predict from them).
     pub fn validate(&self) -> Result<()> {
         if !(0.0..=1.0).contains(&self.battery) {
             return Err(Error::InvalidMessage {
@@ -467,6 +469,50 @@ impl Telemetry {
                     self.battery, self.uav
                 ),
             });
+        }
+        finite_motion("Telemetry", self.uav, self.position, self.velocity)?;
+        if !(self.heading_rad.is_finite() && self.altitude_m.is_finite()) {
+            return Err(Error::InvalidMessage {
+                what: "Telemetry",
+                detail: format!(
+                    "heading {} or altitude {} of uav-{} is not a finite number",
+                    self.heading_rad, self.altitude_m, self.uav
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A UAV's position and velocity must be finite numbers.
+fn finite_motion(what: &'static str, uav: UavId, position: Point, velocity: Vector) -> Result<()> {
+    if position.iter().chain(&velocity).all(|v| v.is_finite()) {
+        return Ok(());
+    }
+    Err(Error::InvalidMessage {
+        what,
+        detail: format!(
+            "position {position:?} or velocity {velocity:?} of uav-{uav} is not finite"
+        ),
+    })
+}
+
+impl Clock {
+    /// The pace is a positive number of simulated seconds per wall second (infinite
+    /// = unpaced); the peers it relays are where finite numbers say.
+    pub fn validate(&self) -> Result<()> {
+        let paced = self.time_factor > 0.0; // false for NaN too
+        if !paced || !self.sim_time_s.is_finite() {
+            return Err(Error::InvalidMessage {
+                what: "Clock",
+                detail: format!(
+                    "time factor {} (must be > 0) or simulated time {} (must be finite)",
+                    self.time_factor, self.sim_time_s
+                ),
+            });
+        }
+        for p in self.step.iter().flat_map(|s| &s.peers) {
+            finite_motion("Clock", p.uav, p.position, p.velocity)?;
         }
         Ok(())
     }
@@ -955,6 +1001,62 @@ pub fn wall_clock_ns() -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn telemetry() -> Telemetry {
+        Telemetry {
+            uav: 2,
+            position: [10.0, 5.0],
+            altitude_m: 4.0,
+            velocity: [1.0, 0.0],
+            heading_rad: 0.0,
+            battery: 0.9,
+            plan_version: 1,
+            progress_m: 3.0,
+            covered: Region::new(),
+            state: FlightState::Flying,
+            min_clearance_m: f64::MAX,
+            distance_m: 3.0,
+            energy_j: 10.0,
+            step: None,
+        }
+    }
+
+    #[test]
+    fn telemetry_and_clocks_from_the_bus_must_hold_finite_motion() {
+        assert!(Body::Telemetry(telemetry()).validate().is_ok());
+        for bad in [f64::NAN, f64::INFINITY] {
+            let mut t = telemetry();
+            t.position[1] = bad;
+            assert!(Body::Telemetry(t).validate().is_err());
+            let mut t = telemetry();
+            t.velocity[0] = bad;
+            assert!(Body::Telemetry(t).validate().is_err());
+        }
+        let clock = |time_factor: f64, peer_x: f64| Clock {
+            sim_time_s: 1.0,
+            time_factor,
+            paused: false,
+            step: Some(Step {
+                tick: 2,
+                step_s: 0.5,
+                barrier: Barrier::default(),
+                peers: vec![PeerFix {
+                    uav: 0,
+                    position: [peer_x, 1.0],
+                    velocity: [0.0, 0.0],
+                    state: FlightState::Flying,
+                }],
+            }),
+        };
+        assert!(Body::Clock(clock(20.0, 3.0)).validate().is_ok());
+        assert!(
+            Body::Clock(clock(f64::INFINITY, 3.0)).validate().is_ok(),
+            "unpaced"
+        );
+        for (f, x) in [(0.0, 3.0), (f64::NAN, 3.0), (-1.0, 3.0), (20.0, f64::NAN)] {
+            assert!(Body::Clock(clock(f, x)).validate().is_err(), "{f} {x}");
+        }
+    }
 
     #[test]
     fn kinds_round_trip_their_names() {
