@@ -57,6 +57,9 @@ pub enum Command {
     Replay(crate::replay::ReplayArgs),
     /// The comparison tables of DESIGN.md section 6 (replan, bus, plan, table51, latency).
     Bench(crate::bench::BenchArgs),
+    /// Write a scenario in local metres from a field drawn as GeoJSON in WGS84 lon/lat
+    /// (its boundary, obstacles, hidden obstacles and zones), to edit.
+    Import(ImportArgs),
 }
 
 /// zenoh session roles.
@@ -223,6 +226,26 @@ pub struct PlanArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+}
+
+/// `agrifleet import`.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The field: a GeoJSON FeatureCollection in WGS84 lon/lat whose features'
+    /// `agrifleet` property says what each is (scenarios/README.md, "GeoJSON fields").
+    pub geojson: PathBuf,
+    /// Where to write the scenario (TOML); its name is the GeoJSON file's stem.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Cell edge, metres.
+    #[arg(long, default_value_t = 1.0)]
+    pub cell_size_m: f64,
+    /// UAVs in the fleet.
+    #[arg(long, default_value_t = 3)]
+    pub uavs: usize,
+    /// Swath width, metres.
+    #[arg(long, default_value_t = 4.0)]
+    pub swath_m: f64,
 }
 
 #[cfg(test)]

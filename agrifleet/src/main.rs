@@ -4,6 +4,7 @@ mod bench;
 mod check;
 mod cli;
 mod fleet;
+mod import;
 mod inspect;
 mod plan;
 mod replay;
@@ -26,6 +27,7 @@ fn main() -> ExitCode {
         Command::Recover(args) => replay::recover(args),
         Command::Replay(args) => replay::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Import(args) => import::run(args),
     };
     match result {
         Ok(code) => code,

@@ -24,6 +24,9 @@ pub struct FieldSpec {
     /// The occupancy picture the grid came from, resolved against the scenario file's
     /// folder, if the field was drawn rather than sized.
     pub occupancy_png: Option<PathBuf>,
+    /// The GeoJSON file the field came from (`field.geojson`), resolved against the
+    /// scenario file's folder.
+    pub geojson: Option<PathBuf>,
 }
 
 impl FieldSpec {

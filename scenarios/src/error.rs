@@ -83,6 +83,21 @@ pub enum ScenarioError {
         /// What is wrong.
         message: String,
     },
+    /// A GeoJSON field (named by `field.geojson`, or read on its own by
+    /// `agrifleet import`) could not be used.
+    #[error("{}", GeoJsonMessage { file, line: *line, key: key.as_deref(), fault })]
+    GeoJson {
+        /// The scenario file naming the GeoJSON file, or the GeoJSON file itself when
+        /// it was read on its own.
+        file: String,
+        /// 1-based line in `file`: of `key`, or of the JSON fault when read on its own.
+        line: Option<usize>,
+        /// The scenario key naming the file (`field.geojson`); `None` when the GeoJSON
+        /// file was read on its own.
+        key: Option<String>,
+        /// Where in the GeoJSON file, and what is wrong.
+        fault: Box<GeoJsonFault>,
+    },
 }
 
 impl ScenarioError {
@@ -94,7 +109,8 @@ impl ScenarioError {
             | ScenarioError::UnknownKey { file, .. }
             | ScenarioError::MissingKey { file, .. }
             | ScenarioError::Invalid { file, .. }
-            | ScenarioError::Png { file, .. } => file,
+            | ScenarioError::Png { file, .. }
+            | ScenarioError::GeoJson { file, .. } => file,
         }
     }
 
@@ -106,6 +122,7 @@ impl ScenarioError {
             | ScenarioError::MissingKey { key, .. }
             | ScenarioError::Invalid { key, .. }
             | ScenarioError::Png { key, .. } => Some(key),
+            ScenarioError::GeoJson { key, .. } => key.as_deref(),
         }
     }
 
@@ -117,7 +134,8 @@ impl ScenarioError {
             | ScenarioError::UnknownKey { line, .. }
             | ScenarioError::MissingKey { line, .. }
             | ScenarioError::Invalid { line, .. }
-            | ScenarioError::Png { line, .. } => *line,
+            | ScenarioError::Png { line, .. }
+            | ScenarioError::GeoJson { line, .. } => *line,
         }
     }
 }
@@ -134,6 +152,64 @@ impl fmt::Display for Location<'_> {
             Some(l) => write!(f, "{}:{l}", self.file),
             None => write!(f, "{}", self.file),
         }
+    }
+}
+
+/// What is wrong in a GeoJSON field, and where in the file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct GeoJsonFault {
+    /// The GeoJSON file, resolved against the scenario file's folder.
+    pub path: PathBuf,
+    /// 1-based line in the GeoJSON file, when the fault is in its JSON text.
+    pub json_line: Option<usize>,
+    /// 0-based index of the feature at fault in the FeatureCollection.
+    pub feature: Option<usize>,
+    /// That feature's `name` property, when it has one.
+    pub feature_name: Option<String>,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// `north.toml:3: key field.geojson: north.geojson: features[2] ('pond'): ...`, or
+/// `north.geojson:14: ...` for a GeoJSON file read on its own.
+struct GeoJsonMessage<'a> {
+    file: &'a str,
+    line: Option<usize>,
+    key: Option<&'a str>,
+    fault: &'a GeoJsonFault,
+}
+
+impl fmt::Display for GeoJsonMessage<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let g = self.fault;
+        match self.key {
+            Some(key) => write!(
+                f,
+                "{}: key {key}: {}: ",
+                Location {
+                    file: self.file,
+                    line: self.line
+                },
+                Location {
+                    file: &g.path.display().to_string(),
+                    line: g.json_line
+                }
+            )?,
+            None => write!(
+                f,
+                "{}: ",
+                Location {
+                    file: self.file,
+                    line: self.line
+                }
+            )?,
+        }
+        match (g.feature, &g.feature_name) {
+            (Some(i), Some(name)) => write!(f, "features[{i}] ('{name}'): ")?,
+            (Some(i), None) => write!(f, "features[{i}]: ")?,
+            (None, _) => {}
+        }
+        write!(f, "{}", g.message)
     }
 }
 

@@ -51,7 +51,20 @@ pub(crate) struct RawField {
     pub height_m: Option<f64>,
     pub cell_size_m: f64,
     pub occupancy_png: Option<String>,
+    pub geojson: Option<String>,
+    pub boundary: Option<Vec<XY>>,
+    pub geo: Option<RawGeo>,
     pub flight_floor_m: Option<f64>,
+}
+
+/// `[field.geo]`: where a field written in metres sits on the earth.
+#[derive(Deserialize, Debug)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct RawGeo {
+    /// `[lon, lat]` of the projection centre, degrees.
+    pub origin: XY,
+    /// `[east, north]` of the field's south-west corner from the centre, metres.
+    pub offset_m: Option<XY>,
 }
 
 /// Which shape the keys beside `shape` describe.

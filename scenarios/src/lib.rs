@@ -13,6 +13,11 @@
 //! - [`shipped`]: the numbered scenario files embedded in the binary, small to large;
 //!   [`default_scenario`] is the small orchard.
 //! - [`Summary`]: the key figures `agrifleet check` prints.
+//! - [`GeoReference`]: where the field frame sits on the earth (WGS84 lon/lat to
+//!   field metres and back), from `[field.geo]` or a GeoJSON field
+//!   ([`Scenario::geo`]); [`GeoField`]: a GeoJSON FeatureCollection (boundary,
+//!   obstacles, hidden obstacles, zones) projected into field metres, as
+//!   `field.geojson` loads it and `agrifleet import` writes it out.
 //!
 //! The file format is documented key by key in `scenarios/README.md`.
 //!
@@ -47,9 +52,12 @@
 //! ```
 #![deny(missing_docs)]
 
+mod boundary;
 pub mod config;
 mod error;
 mod file;
+mod geo;
+mod geojson_field;
 mod picture;
 mod resolve;
 mod scenario;
@@ -58,11 +66,13 @@ mod shipped;
 mod summary;
 mod world;
 
+pub use crate::geo::GeoReference;
 pub use config::{
     EgaConfig, EnergyParams, Environment, FieldSpec, FitnessWeights, Fleet, IdStarConfig, Mission,
     MissionKind, PartitionConfig, PlannerConfig, RefineConfig, TransportConfig, TransportKind,
 };
-pub use error::ScenarioError;
+pub use error::{GeoJsonFault, ScenarioError};
+pub use geojson_field::{GeoFeature, GeoFeatureKind, GeoField};
 pub use resolve::{MAX_CELL_SIZE_M, MAX_CELLS, MAX_FOOTPRINT_WORK, MAX_RASTER_WORK, MAX_UAVS};
 pub use scenario::{Event, MAX_FILE_BYTES, Obstacle, Scenario, Zone, ZoneKind};
 pub use shipped::{DEFAULT_SCENARIO, ShippedScenario, default_scenario, find_shipped, shipped};

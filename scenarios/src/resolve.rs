@@ -11,15 +11,20 @@ use crate::config::{
 };
 use crate::error::{ScenarioError, Source};
 use crate::file::{
-    RawCrop, RawEquipment, RawFleet, RawIdStar, RawMission, RawMissionKind, RawObstacle,
-    RawObstruction, RawRepeat, RawScenario, RawZone, RawZoneKind, XY,
+    RawCrop, RawEquipment, RawField, RawFleet, RawGeo, RawIdStar, RawMission, RawMissionKind,
+    RawObstacle, RawObstruction, RawRepeat, RawScenario, RawZone, RawZoneKind, XY,
 };
+use crate::geo::GeoReference;
+use crate::geojson_field::{GeoFeature, GeoFeatureKind, GeoField};
 use crate::scenario::{Event, Obstacle, Scenario, Zone, ZoneKind};
-use crate::shape::{Extent, array_offsets, build_shape, check_inside, finite_xy, fmt_xy, point};
+use crate::shape::{
+    Extent, MAX_POLYGON_POINTS, PolygonFault, array_offsets, build_shape, check_inside, finite_xy,
+    fmt_xy, point, polygon_fault,
+};
 use crate::world;
 use field_model::dynamic::{CropZone, Equipment, Obstruction, Repeat};
 use field_model::{Point, Shape};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Most cells a field may have (4096 x 4096): beyond that planners and the bus would
 /// not keep up anyway, and a typo in `cell_size_m` should not allocate gigabytes.
@@ -136,7 +141,13 @@ pub(crate) fn resolve(
         "simulated seconds per wall second",
     )?;
 
-    let (field, picture) = resolve_field(src, &raw, base_dir)?;
+    let ResolvedField {
+        spec: field,
+        picture,
+        geo,
+        boundary,
+        features,
+    } = resolve_field(src, &raw, base_dir)?;
     let extent = Extent {
         width_m: field.width_m(),
         height_m: field.height_m(),
@@ -144,9 +155,28 @@ pub(crate) fn resolve(
     let refine = resolve_refine(src, &raw.refine, extent)?;
     let mut fleet = resolve_fleet(src, &raw.fleet, &field, extent)?;
 
-    let obstacles = resolve_obstacles(src, "obstacles", &raw.obstacles, extent)?;
-    let hidden = resolve_obstacles(src, "hidden", &raw.hidden, extent)?;
-    let zones = resolve_zones(src, &raw.zones, extent)?;
+    let mut obstacles = resolve_obstacles(src, "obstacles", &raw.obstacles, extent)?;
+    let mut hidden = resolve_obstacles(src, "hidden", &raw.hidden, extent)?;
+    let mut zones = resolve_zones(src, &raw.zones, extent)?;
+    // The GeoJSON's shapes after the file's own, so `obstacles[i]` keeps its index.
+    for f in features {
+        let obstacle = |f: GeoFeature| Obstacle {
+            name: f.name,
+            shape: f.shape,
+            entry: f.feature,
+            feature: Some(f.feature),
+        };
+        match f.kind {
+            GeoFeatureKind::Obstacle => obstacles.push(obstacle(f)),
+            GeoFeatureKind::Hidden => hidden.push(obstacle(f)),
+            GeoFeatureKind::Zone(kind) => zones.push(Zone {
+                name: f.name,
+                kind,
+                shape: f.shape,
+                feature: Some(f.feature),
+            }),
+        }
+    }
     let crops = resolve_crops(src, &raw.crops, extent)?;
     let equipment = resolve_equipment(src, &raw.equipment, extent)?;
     let obstructions = resolve_obstructions(src, &raw.obstructions, extent)?;
@@ -190,7 +220,7 @@ pub(crate) fn resolve(
     )?;
 
     // The world: one rasterisation shared by the known and the true field.
-    let known_base = world::known_base(&field, picture, &obstacles, &zones)
+    let known_base = world::known_base(&field, picture, &obstacles, &zones, boundary.as_deref())
         .map_err(|e| src.invalid("field", format!("cannot build the grid: {e}")))?;
     let hidden_cells = world::shape_cells(&known_base, hidden.iter().map(|o| &o.shape));
 
@@ -216,6 +246,8 @@ pub(crate) fn resolve(
         transport,
         known_base,
         hidden_cells,
+        geo,
+        boundary,
     };
 
     let occupied_at_0 = scenario.true_field().occupancy_at(0.0);
@@ -260,74 +292,244 @@ pub(crate) fn resolve(
     Ok(scenario)
 }
 
+/// The field as resolved: the grid's spec and picture, where it sits on the earth,
+/// its boundary, and the shapes a GeoJSON field brings.
+struct ResolvedField {
+    spec: FieldSpec,
+    picture: Option<crate::picture::Picture>,
+    geo: Option<GeoReference>,
+    boundary: Option<Vec<Point>>,
+    /// From `field.geojson`: the boundary's holes and the other features, metres.
+    features: Vec<GeoFeature>,
+}
+
+const SIZE_OR_PICTURE: &str =
+    "give either width_m and height_m, or occupancy_png (whose pixels are the cells), not both";
+
 fn resolve_field(
     src: &Source<'_>,
     raw: &RawScenario,
     base_dir: &Path,
-) -> Result<(FieldSpec, Option<crate::picture::Picture>), ScenarioError> {
+) -> Result<ResolvedField, ScenarioError> {
     let f = &raw.field;
     let cell = f.cell_size_m;
     positive(src, "field.cell_size_m", cell)?;
     at_most(src, "field.cell_size_m", cell, MAX_CELL_SIZE_M, "metres")?;
     let flight_floor_m = f.flight_floor_m.unwrap_or(2.0);
     non_negative(src, "field.flight_floor_m", flight_floor_m)?;
-    let (width_cells, height_cells, picture, png_path) = match (
-        &f.occupancy_png,
-        f.width_m,
-        f.height_m,
-    ) {
-        (Some(_), Some(_), _) => {
-            return Err(src.invalid(
-                "field.width_m",
-                "give either width_m and height_m, or occupancy_png (whose pixels are the cells), not both",
-            ));
-        }
-        (Some(_), None, Some(_)) => {
-            return Err(src.invalid(
-                "field.height_m",
-                "give either width_m and height_m, or occupancy_png (whose pixels are the cells), not both",
-            ));
-        }
-        (Some(png), None, None) => {
-            if png.trim().is_empty() {
-                return Err(src.invalid("field.occupancy_png", "must name a PNG file"));
-            }
-            let path = base_dir.join(png);
-            let pic = crate::picture::load(src, &path, MAX_CELLS)?;
-            (pic.width, pic.height, Some(pic), Some(path))
-        }
-        (None, w, h) => {
-            let missing = |key: &str| ScenarioError::MissingKey {
-                file: src.file.to_string(),
-                line: src.line_of_key(key),
-                key: key.to_string(),
-            };
-            let w = w.ok_or_else(|| missing("field.width_m"))?;
-            let h = h.ok_or_else(|| missing("field.height_m"))?;
-            let wc = whole_cells(src, "field.width_m", w, cell)?;
-            let hc = whole_cells(src, "field.height_m", h, cell)?;
-            if wc * hc > MAX_CELLS {
-                return Err(src.invalid(
-                    "field.cell_size_m",
-                    format!(
-                        "a {w} m x {h} m field of {cell} m cells has {wc} x {hc} = {} cells; at most {MAX_CELLS} are allowed (use larger cells)",
-                        wc * hc
-                    ),
-                ));
-            }
-            (wc as u32, hc as u32, None, None)
-        }
+    let spec = |width_cells, height_cells, occupancy_png, geojson| FieldSpec {
+        width_cells,
+        height_cells,
+        cell_size_m: cell,
+        flight_floor_m,
+        occupancy_png,
+        geojson,
     };
-    Ok((
-        FieldSpec {
-            width_cells,
-            height_cells,
-            cell_size_m: cell,
-            flight_floor_m,
-            occupancy_png: png_path,
-        },
+    if let Some(geojson) = &f.geojson {
+        return resolve_geojson_field(src, f, geojson, base_dir, |w, h, path| {
+            spec(w, h, None, Some(path))
+        });
+    }
+    let (width_cells, height_cells, picture, png_path) =
+        match (&f.occupancy_png, f.width_m, f.height_m) {
+            (Some(_), Some(_), _) => return Err(src.invalid("field.width_m", SIZE_OR_PICTURE)),
+            (Some(_), None, Some(_)) => {
+                return Err(src.invalid("field.height_m", SIZE_OR_PICTURE));
+            }
+            (Some(png), None, None) => {
+                if png.trim().is_empty() {
+                    return Err(src.invalid("field.occupancy_png", "must name a PNG file"));
+                }
+                let path = base_dir.join(png);
+                let pic = crate::picture::load(src, &path, MAX_CELLS)?;
+                (pic.width, pic.height, Some(pic), Some(path))
+            }
+            (None, w, h) => {
+                let missing = |key: &str| ScenarioError::MissingKey {
+                    file: src.file.to_string(),
+                    line: src.line_of_key(key),
+                    key: key.to_string(),
+                };
+                let w = w.ok_or_else(|| missing("field.width_m"))?;
+                let h = h.ok_or_else(|| missing("field.height_m"))?;
+                let wc = whole_cells(src, "field.width_m", w, cell)?;
+                let hc = whole_cells(src, "field.height_m", h, cell)?;
+                check_cell_count(src, w, h, cell, wc, hc)?;
+                (wc as u32, hc as u32, None, None)
+            }
+        };
+    let spec = spec(width_cells, height_cells, png_path, None);
+    let extent = Extent {
+        width_m: spec.width_m(),
+        height_m: spec.height_m(),
+    };
+    let boundary = match &f.boundary {
+        Some(points) => Some(resolve_boundary(src, points, extent)?),
+        None => None,
+    };
+    let geo = match &f.geo {
+        Some(g) => Some(resolve_geo(src, g)?),
+        None => None,
+    };
+    Ok(ResolvedField {
+        spec,
         picture,
-    ))
+        geo,
+        boundary,
+        features: Vec::new(),
+    })
+}
+
+fn check_cell_count(
+    src: &Source<'_>,
+    w: f64,
+    h: f64,
+    cell: f64,
+    wc: u64,
+    hc: u64,
+) -> Result<(), ScenarioError> {
+    let cells = wc.saturating_mul(hc);
+    if cells > MAX_CELLS {
+        let count = if wc == u64::MAX || hc == u64::MAX {
+            format!("more than {MAX_CELLS} cells")
+        } else {
+            format!("{wc} x {hc} = {cells} cells")
+        };
+        return Err(src.invalid(
+            "field.cell_size_m",
+            format!(
+                "a {w} m x {h} m field of {cell} m cells has {count}; at most {MAX_CELLS} are allowed (use larger cells)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `field.geojson`: the field, its boundary, geo reference and shapes from a GeoJSON
+/// file; the grid is the projected bounding box rounded up to whole cells.
+fn resolve_geojson_field(
+    src: &Source<'_>,
+    f: &RawField,
+    geojson: &str,
+    base_dir: &Path,
+    spec: impl FnOnce(u32, u32, PathBuf) -> FieldSpec,
+) -> Result<ResolvedField, ScenarioError> {
+    const ALONE: &str = "a field from `geojson` takes its size, boundary and geo reference from the GeoJSON file; remove this key (or `geojson`)";
+    for (key, set) in [
+        ("field.width_m", f.width_m.is_some()),
+        ("field.height_m", f.height_m.is_some()),
+        ("field.occupancy_png", f.occupancy_png.is_some()),
+        ("field.boundary", f.boundary.is_some()),
+        ("field.geo", f.geo.is_some()),
+    ] {
+        if set {
+            return Err(src.invalid(key, ALONE));
+        }
+    }
+    if geojson.trim().is_empty() {
+        return Err(src.invalid("field.geojson", "must name a GeoJSON file"));
+    }
+    let path = base_dir.join(geojson);
+    // Located at the key that names the file.
+    let field = GeoField::read(&path).map_err(|e| match e {
+        ScenarioError::GeoJson { fault, .. } => ScenarioError::GeoJson {
+            file: src.file.to_string(),
+            line: src.line_of_key("field.geojson"),
+            key: Some("field.geojson".to_string()),
+            fault,
+        },
+        other => other,
+    })?;
+    let cell = f.cell_size_m;
+    let (wc, hc) = field.grid_cells(cell);
+    check_cell_count(src, field.width_m, field.height_m, cell, wc, hc)?;
+    Ok(ResolvedField {
+        spec: spec(wc as u32, hc as u32, path),
+        picture: None,
+        geo: Some(field.reference),
+        boundary: Some(field.boundary),
+        features: field.features,
+    })
+}
+
+/// `field.boundary = [[x, y], ...]`: a simple polygon inside the field.
+fn resolve_boundary(
+    src: &Source<'_>,
+    points: &[XY],
+    extent: Extent,
+) -> Result<Vec<Point>, ScenarioError> {
+    let key = "field.boundary";
+    if points.len() < 3 || points.len() > MAX_POLYGON_POINTS {
+        return Err(src.invalid(
+            key,
+            format!(
+                "a boundary is a polygon of 3 to {MAX_POLYGON_POINTS} points [x, y], got {}",
+                points.len()
+            ),
+        ));
+    }
+    let mut out = Vec::with_capacity(points.len());
+    for (i, &xy) in points.iter().enumerate() {
+        let k = format!("{key}[{i}]");
+        if !finite_xy(xy) {
+            return Err(src.invalid(k, format!("must be finite, got {}", fmt_xy(xy))));
+        }
+        if !extent.contains(point(xy)) {
+            return Err(src.invalid(
+                k,
+                format!(
+                    "point {} m is outside the field {}",
+                    fmt_xy(xy),
+                    extent.describe()
+                ),
+            ));
+        }
+        out.push(point(xy));
+    }
+    match polygon_fault(&out) {
+        Some(PolygonFault::Crossing(i, j)) => Err(src.invalid(
+            key,
+            format!(
+                "the boundary crosses itself: edge {i} (point {i} to its successor) meets edge {j}"
+            ),
+        )),
+        Some(PolygonFault::NoArea) => {
+            Err(src.invalid(key, "the boundary has no area (all points on a line)"))
+        }
+        None => Ok(out),
+    }
+}
+
+/// `[field.geo]`: `origin = [lon, lat]` in range, `offset_m` finite.
+fn resolve_geo(src: &Source<'_>, g: &RawGeo) -> Result<GeoReference, ScenarioError> {
+    let [lon, lat] = g.origin;
+    // A range holds no NaN and no infinity.
+    if !((-180.0..=180.0).contains(&lon) && (-90.0..=90.0).contains(&lat)) {
+        return Err(src.invalid(
+            "field.geo.origin",
+            format!(
+                "must be [longitude, latitude] in degrees, longitude in [-180, 180] and latitude in [-90, 90], got {}",
+                fmt_xy(g.origin)
+            ),
+        ));
+    }
+    let [east, north] = g.offset_m.unwrap_or([0.0, 0.0]);
+    let far = 1e7;
+    if !finite_xy([east, north]) || east.hypot(north) > far {
+        return Err(src.invalid(
+            "field.geo.offset_m",
+            format!(
+                "must be [east, north] metres at most {far} m from the origin, got {}",
+                fmt_xy([east, north])
+            ),
+        ));
+    }
+    Ok(GeoReference {
+        origin_lon_deg: lon,
+        origin_lat_deg: lat,
+        east_m: east,
+        north_m: north,
+    })
 }
 
 /// `length / cell` as a whole number of cells, or an error saying why not.
@@ -493,6 +695,7 @@ fn resolve_obstacles(
                 },
                 shape: copy,
                 entry: i,
+                feature: None,
             });
         }
     }
@@ -542,7 +745,12 @@ fn resolve_zones(
         };
         let shape = build_shape(src, &prefix, &z.shape_keys(), None)?;
         check_inside(src, &prefix, &shape, extent, "zone")?;
-        out.push(Zone { name, kind, shape });
+        out.push(Zone {
+            name,
+            kind,
+            shape,
+            feature: None,
+        });
     }
     Ok(out)
 }
@@ -1004,14 +1212,18 @@ fn check_raster_budget(
         }
         Ok(())
     };
+    let key = |section: &str, i: usize, feature: Option<usize>| match feature {
+        Some(_) => "field.geojson".to_string(),
+        None => format!("{section}[{i}]"),
+    };
     for o in obstacles {
-        add(format!("obstacles[{}]", o.entry), &o.shape)?;
+        add(key("obstacles", o.entry, o.feature), &o.shape)?;
     }
     for o in hidden {
-        add(format!("hidden[{}]", o.entry), &o.shape)?;
+        add(key("hidden", o.entry, o.feature), &o.shape)?;
     }
     for (i, z) in zones.iter().enumerate() {
-        add(format!("zones[{i}]"), &z.shape)?;
+        add(key("zones", i, z.feature), &z.shape)?;
     }
     for (i, c) in crops.iter().enumerate() {
         add(format!("crops[{i}]"), &c.event.shape)?;

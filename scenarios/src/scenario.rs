@@ -4,11 +4,12 @@ use crate::config::{
     Environment, FieldSpec, Fleet, Mission, PlannerConfig, RefineConfig, TransportConfig,
 };
 use crate::error::{ScenarioError, Source, column_of_offset, line_of_offset};
+use crate::geo::GeoReference;
 use crate::summary::Summary;
 use field_model::dynamic::{CropZone, DynamicField, Equipment, Obstruction};
 use field_model::energy::EnergyModel;
 use field_model::morphology::RefineParams;
-use field_model::{Cell, Grid, Shape};
+use field_model::{Cell, Grid, Point, Shape};
 use serde::Serialize;
 use std::path::Path;
 
@@ -24,8 +25,12 @@ pub struct Obstacle {
     /// Where it stands.
     pub shape: Shape,
     /// Index of the `[[obstacles]]` (or `[[hidden]]`) entry it came from: an `array`
-    /// expands one entry into many obstacles.
+    /// expands one entry into many obstacles. For an obstacle from `field.geojson`,
+    /// the index of its feature there.
     pub entry: usize,
+    /// `Some(i)` when it came from feature `i` of `field.geojson` (the boundary's
+    /// holes come from the boundary feature).
+    pub feature: Option<usize>,
 }
 
 /// What a zone means.
@@ -51,6 +56,8 @@ pub struct Zone {
     pub kind: ZoneKind,
     /// Where.
     pub shape: Shape,
+    /// `Some(i)` when it came from feature `i` of `field.geojson`.
+    pub feature: Option<usize>,
 }
 
 /// A dynamic event and whether the coordinator's field knows it in advance.
@@ -95,11 +102,16 @@ pub struct Scenario {
     pub(crate) known_base: Grid,
     /// Cells of hidden obstacles, row-major, without duplicates.
     pub(crate) hidden_cells: Vec<Cell>,
+    /// Where the field frame sits on the earth, when the file says (`[field.geo]`)
+    /// or the field came from `field.geojson`.
+    pub(crate) geo: Option<GeoReference>,
+    /// The field boundary, metres; cells outside it are obstacles.
+    pub(crate) boundary: Option<Vec<Point>>,
 }
 
 impl Scenario {
-    /// Reads and validates the scenario file at `path`. A relative `occupancy_png` is
-    /// resolved against the file's folder.
+    /// Reads and validates the scenario file at `path`. A relative `occupancy_png` or
+    /// `geojson` is resolved against the file's folder.
     pub fn load(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
         let path = path.as_ref();
         let file = path.display().to_string();
@@ -125,8 +137,8 @@ impl Scenario {
     }
 
     /// Parses and validates scenario text. `origin` names the file in errors (usually
-    /// its path); a relative `occupancy_png` is resolved against `origin`'s folder (the
-    /// current directory when `origin` has none).
+    /// its path); a relative `occupancy_png` or `geojson` is resolved against
+    /// `origin`'s folder (the current directory when `origin` has none).
     pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
         let base_dir = Path::new(origin)
             .parent()
@@ -135,8 +147,8 @@ impl Scenario {
         Self::parse_in(text, origin, &base_dir)
     }
 
-    /// Like [`Scenario::parse`], with relative picture paths resolved against
-    /// `base_dir` instead of `origin`'s folder.
+    /// Like [`Scenario::parse`], with relative picture and GeoJSON paths resolved
+    /// against `base_dir` instead of `origin`'s folder.
     pub fn parse_in(text: &str, origin: &str, base_dir: &Path) -> Result<Scenario, ScenarioError> {
         if text.len() as u64 > MAX_FILE_BYTES {
             return Err(ScenarioError::Read {
@@ -199,6 +211,19 @@ impl Scenario {
     /// The grid: size, cell size, flight floor.
     pub fn field(&self) -> &FieldSpec {
         &self.field
+    }
+
+    /// Where the field frame sits on the earth: from `[field.geo]`, or computed for a
+    /// field from `field.geojson`. `None` for a field in local metres only.
+    pub fn geo(&self) -> Option<&GeoReference> {
+        self.geo.as_ref()
+    }
+
+    /// The field boundary polygon, field-frame metres (`field.boundary`, or the
+    /// boundary feature of `field.geojson`); cells outside it are obstacles of the
+    /// known base. `None` when the whole rectangle is the field.
+    pub fn boundary(&self) -> Option<&[Point]> {
+        self.boundary.as_deref()
     }
 
     /// `[refine]` as written; see [`Scenario::refine_params`] for the full set.

@@ -162,23 +162,19 @@ pub(crate) fn build_shape(
             for (i, &xy) in pts.iter().enumerate() {
                 points.push(finite(&format!("points[{i}]"), xy)?);
             }
-            if let Some((i, j)) = self_intersection(&points) {
-                return Err(src.invalid(
+            match polygon_fault(&points) {
+                Some(PolygonFault::Crossing(i, j)) => Err(src.invalid(
                     k("points"),
                     format!(
                         "the polygon crosses itself: edge {i} (points[{i}] to its successor) meets edge {j}"
                     ),
-                ));
-            }
-            let shape = Shape::Polygon { points };
-            let area = shape.area();
-            if !area.is_finite() || area <= 0.0 {
-                return Err(src.invalid(
+                )),
+                Some(PolygonFault::NoArea) => Err(src.invalid(
                     k("points"),
                     "the polygon has no area (all points on a line)",
-                ));
+                )),
+                None => Ok(Shape::Polygon { points }),
             }
-            Ok(shape)
         }
     }
 }
@@ -299,6 +295,31 @@ pub(crate) fn array_offsets(
         }
     }
     Ok(out)
+}
+
+/// Why a polygon of finite points is not a simple polygon with area.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum PolygonFault {
+    /// Edge `i` (point `i` to its successor) meets edge `j`.
+    Crossing(usize, usize),
+    /// All points on a line.
+    NoArea,
+}
+
+/// What is wrong with a polygon of 3 to [`MAX_POLYGON_POINTS`] finite points, if
+/// anything: it crosses itself or has no area.
+pub(crate) fn polygon_fault(points: &[Point]) -> Option<PolygonFault> {
+    if let Some((i, j)) = self_intersection(points) {
+        return Some(PolygonFault::Crossing(i, j));
+    }
+    let area = Shape::Polygon {
+        points: points.to_vec(),
+    }
+    .area();
+    if !area.is_finite() || area <= 0.0 {
+        return Some(PolygonFault::NoArea);
+    }
+    None
 }
 
 /// The first pair of non-adjacent polygon edges that intersect, if any.

@@ -42,6 +42,15 @@ pub struct Summary {
     pub width_m: f64,
     /// Extent north, metres.
     pub height_m: f64,
+    /// The field frame: [`GeoReference::describe`](crate::GeoReference::describe), or
+    /// `local metres (no geo reference)`.
+    pub frame: String,
+    /// Points of the field boundary, when there is one.
+    pub boundary_points: Option<usize>,
+    /// Where the boundary came from: `field.boundary` or `field.geojson`.
+    pub boundary_from: Option<&'static str>,
+    /// Cells outside the boundary (obstacles of the known base); 0 without one.
+    pub cells_outside_boundary: usize,
     /// Free cells of the known field at t = 0.
     pub known_free_cells: usize,
     /// Free cells of the true world at t = 0.
@@ -114,6 +123,21 @@ impl Summary {
             cell_size_m: f.cell_size_m,
             width_m: f.width_m(),
             height_m: f.height_m(),
+            frame: s.geo().map_or_else(
+                || "local metres (no geo reference)".to_string(),
+                |g| g.describe(),
+            ),
+            boundary_points: s.boundary().map(<[Point]>::len),
+            boundary_from: s.boundary().map(|_| {
+                if f.geojson.is_some() {
+                    "field.geojson"
+                } else {
+                    "field.boundary"
+                }
+            }),
+            cells_outside_boundary: s.boundary().map_or(0, |b| {
+                crate::boundary::outside_cells(s.known_base(), b).len()
+            }),
             known_free_cells: known.free_count(),
             true_free_cells: truth.free_count(),
             known_free_area_m2: known_area,
@@ -203,6 +227,14 @@ impl fmt::Display for Summary {
             length(self.height_m),
             self.width_cells as u64 * self.height_cells as u64
         )?;
+        writeln!(f, "frame       {}", self.frame)?;
+        if let (Some(n), Some(from)) = (self.boundary_points, self.boundary_from) {
+            writeln!(
+                f,
+                "boundary    {n} points from {from}; {} cells outside it",
+                self.cells_outside_boundary
+            )?;
+        }
         writeln!(
             f,
             "free area   known {} = {:.1} %, true {} = {:.1} % (at t = 0)",

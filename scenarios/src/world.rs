@@ -9,19 +9,26 @@ use crate::scenario::{Obstacle, Scenario, Zone, ZoneKind};
 use field_model::{Cell, FieldError, Grid, Point, Shape};
 use std::collections::HashSet;
 
-/// The static grid the coordinator knows: the picture (if any), obstacles, no-fly
-/// zones as obstacles and in the no-fly layer, interest weights in the interest
-/// layer (the largest weight where interest zones overlap).
+/// The static grid the coordinator knows: the picture (if any), the cells outside
+/// the boundary (if any), obstacles, no-fly zones as obstacles and in the no-fly
+/// layer, interest weights in the interest layer (the largest weight where interest
+/// zones overlap).
 pub(crate) fn known_base(
     field: &FieldSpec,
     picture: Option<Picture>,
     obstacles: &[Obstacle],
     zones: &[Zone],
+    boundary: Option<&[Point]>,
 ) -> Result<Grid, FieldError> {
     let mut g = match picture {
         Some(p) => Grid::from_occupancy(p.width, p.height, field.cell_size_m, p.occupancy)?,
         None => Grid::new(field.width_cells, field.height_cells, field.cell_size_m)?,
     };
+    if let Some(b) = boundary {
+        for c in crate::boundary::outside_cells(&g, b) {
+            g.set_obstacle(c, true);
+        }
+    }
     for o in obstacles {
         for c in o.shape.cells(&g) {
             g.set_obstacle(c, true);
@@ -71,11 +78,20 @@ pub(crate) fn blocker(s: &Scenario, c: Cell) -> String {
             format!("{what} '{name}' ({key})")
         }
     };
+    // A shape from field.geojson is named by its feature there.
+    let key = |section: &str, i: usize, feature: Option<usize>| match feature {
+        Some(f) => format!("features[{f}] of field.geojson"),
+        None => format!("{section}[{i}]"),
+    };
     if let Some(o) = s.obstacles.iter().find(|o| o.shape.overlaps_cell(g, c)) {
-        return named("obstacle", &o.name, format!("obstacles[{}]", o.entry));
+        return named("obstacle", &o.name, key("obstacles", o.entry, o.feature));
     }
     if let Some(o) = s.hidden.iter().find(|o| o.shape.overlaps_cell(g, c)) {
-        return named("hidden obstacle", &o.name, format!("hidden[{}]", o.entry));
+        return named(
+            "hidden obstacle",
+            &o.name,
+            key("hidden", o.entry, o.feature),
+        );
     }
     if let Some((i, z)) = s
         .zones
@@ -83,7 +99,17 @@ pub(crate) fn blocker(s: &Scenario, c: Cell) -> String {
         .enumerate()
         .find(|(_, z)| z.kind == ZoneKind::NoFly && z.shape.overlaps_cell(g, c))
     {
-        return named("no-fly zone", &z.name, format!("zones[{i}]"));
+        return named("no-fly zone", &z.name, key("zones", i, z.feature));
+    }
+    if let Some(b) = &s.boundary
+        && crate::boundary::is_outside(g, b, c)
+    {
+        let from = if s.field.geojson.is_some() {
+            "field.geojson"
+        } else {
+            "field.boundary"
+        };
+        return format!("the area outside the field boundary ({from})");
     }
     if let Some((i, e)) = s.crops.iter().enumerate().find(|(_, e)| {
         e.event.height_at(0.0) > s.field.flight_floor_m && e.event.shape.overlaps_cell(g, c)
