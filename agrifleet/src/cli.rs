@@ -217,6 +217,19 @@ pub struct PlanArgs {
     /// Also draw regions, obstacles and routes as SVG.
     #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// Also write one QGroundControl mission (`uav-<id>.plan`) per UAV into DIR:
+    /// take off at the start, a waypoint per critical node at the fleet's altitude and
+    /// speed, land at the end. Needs a geo-referenced field.
+    #[arg(long, value_name = "DIR")]
+    pub qgc: Option<PathBuf>,
+    /// Also write the same missions as `QGC WPL 110` waypoint files
+    /// (`uav-<id>.waypoints`, read by MAVProxy and pymavlink) into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub waypoints: Option<PathBuf>,
+    /// Also write the regions, routes and starts as a GeoJSON FeatureCollection:
+    /// WGS84 for a geo-referenced field, else field metres (the file says which).
+    #[arg(long, value_name = "FILE")]
+    pub geojson: Option<PathBuf>,
     /// Override the scenario's seed.
     #[arg(long)]
     pub seed: Option<u64>,

@@ -3,6 +3,7 @@
 mod bench;
 mod check;
 mod cli;
+mod export;
 mod fleet;
 mod import;
 mod inspect;

@@ -2,6 +2,7 @@
 
 use crate::check::load_scenario;
 use crate::cli::PlanArgs;
+use crate::export;
 use anyhow::{Context, Result};
 use coordinator::fleet::{FleetPlan, FleetPlanInput, Progress, plan_fleet};
 use field_model::{Cell, Point};
@@ -25,6 +26,12 @@ pub struct PlanFile {
     pub mission: String,
     /// Grid: columns, rows, cell size.
     pub grid: GridInfo,
+    /// Where the field frame sits on the earth, if the field is geo-referenced.
+    pub geo: Option<scenarios::GeoReference>,
+    /// The field frame in words: the projection, or local metres.
+    pub frame: String,
+    /// Flight altitude above the ground, metres (the fleet's).
+    pub altitude_m: f64,
     /// Free reachable area / swath width (coverage), or the point-to-point reference, m.
     pub coverage_lower_bound_m: f64,
     /// Sum of route lengths, metres.
@@ -102,12 +109,20 @@ fn arr(p: &Point) -> [f64; 2] {
 /// Builds the plan file from a fleet plan.
 pub fn plan_file(
     name: &str,
+    geo: Option<&scenarios::GeoReference>,
+    altitude_m: f64,
     input: &FleetPlanInput,
     plan: &FleetPlan,
     planning_time_s: f64,
 ) -> PlanFile {
     PlanFile {
         scenario: name.to_string(),
+        geo: geo.copied(),
+        altitude_m,
+        frame: match geo {
+            Some(g) => g.describe(),
+            None => crate::export::LOCAL_FRAME.to_string(),
+        },
         seed: input.seed,
         planning_time_s,
         mission: match input.mission {
@@ -149,6 +164,10 @@ pub fn plan_file(
 /// Runs `agrifleet plan`.
 pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     let scenario = load_scenario(&args.scenario)?;
+    if args.qgc.is_some() || args.waypoints.is_some() {
+        // Before planning: a mission file needs latitudes and longitudes.
+        export::require_geo(scenario.geo(), scenario.origin())?;
+    }
     let mut input = FleetPlanInput::from_scenario(&scenario)
         .with_context(|| format!("cannot plan {}", scenario.origin()))?;
     if let Some(seed) = args.seed {
@@ -176,7 +195,14 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
         .with_context(|| format!("planning {} failed", scenario.origin()))?;
     let elapsed = started.elapsed().as_secs_f64();
     bar.finish_and_clear();
-    let file = plan_file(scenario.name(), &input, &plan, elapsed);
+    let file = plan_file(
+        scenario.name(),
+        scenario.geo(),
+        scenario.fleet().altitude_m,
+        &input,
+        &plan,
+        elapsed,
+    );
     let json = serde_json::to_string_pretty(&file)?;
     std::fs::write(&args.out, json)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
@@ -185,6 +211,7 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
         let text = coordinator::svg::render_svg(&gp, &plan, &input.starts, 1000.0);
         std::fs::write(svg, text).with_context(|| format!("cannot write {}", svg.display()))?;
     }
+    let written = write_missions(args, &scenario, &input, &plan)?;
     println!(
         "{}: {} UAV routes in {:.2} s; {} of {} cells covered ({:.4}); total {:.1} m = {:.3} x the lower bound {:.1} m; imbalance {:.4}",
         scenario.name(),
@@ -199,6 +226,9 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
         file.imbalance,
     );
     println!("wrote {}", args.out.display());
+    for w in written {
+        println!("wrote {w}");
+    }
     Ok(
         if file.coverage_fraction >= 1.0 || file.mission == "point_to_point" {
             ExitCode::SUCCESS
@@ -206,4 +236,61 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
             ExitCode::FAILURE
         },
     )
+}
+
+/// The mission files `--qgc`, `--waypoints` and `--geojson` ask for; returns what
+/// was written, for the user.
+fn write_missions(
+    args: &PlanArgs,
+    scenario: &scenarios::Scenario,
+    input: &FleetPlanInput,
+    plan: &FleetPlan,
+) -> Result<Vec<String>> {
+    let fleet = scenario.fleet();
+    let mut written = Vec::new();
+    if args.qgc.is_some() || args.waypoints.is_some() {
+        let missions = export::missions(
+            plan,
+            scenario.geo(),
+            fleet.altitude_m,
+            fleet.cruise_speed_mps,
+            scenario.origin(),
+        )?;
+        if let Some(dir) = &args.qgc {
+            let files = export::write_qgc(dir, &missions, fleet.cruise_speed_mps)?;
+            written.push(format!(
+                "{} QGroundControl missions in {}",
+                files.len(),
+                dir.display()
+            ));
+        }
+        if let Some(dir) = &args.waypoints {
+            let files = export::write_waypoints(dir, &missions)?;
+            written.push(format!(
+                "{} QGC WPL 110 waypoint files in {}",
+                files.len(),
+                dir.display()
+            ));
+        }
+    }
+    if let Some(path) = &args.geojson {
+        let fc = export::plan_geojson(
+            scenario.name(),
+            plan,
+            input.grid.cell_size(),
+            scenario.geo(),
+        );
+        let text = serde_json::to_string_pretty(&fc)?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        written.push(format!(
+            "{} ({})",
+            path.display(),
+            if scenario.geo().is_some() {
+                "WGS84"
+            } else {
+                "field metres: the field has no geo reference"
+            }
+        ));
+    }
+    Ok(written)
 }
