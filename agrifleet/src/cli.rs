@@ -132,6 +132,11 @@ pub struct UpArgs {
     /// time, 0.25 s to 5 s).
     #[arg(long)]
     pub step: Option<f64>,
+    /// Serve the log's Foxglove channels live over Foxglove's WebSocket protocol while
+    /// the fleet flies: `--live` alone serves on 127.0.0.1:8765 (open it in Foxglove
+    /// with "Open connection", `ws://127.0.0.1:8765`).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = protocol::log::DEFAULT_LIVE_ADDR)]
+    pub live: Option<std::net::SocketAddr>,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -170,6 +175,11 @@ pub struct CoordinatorArgs {
     /// cells go to the others; the fleet waits for it meanwhile.
     #[arg(long, default_value_t = 2.0)]
     pub rejoin_s: f64,
+    /// Serve the log's Foxglove channels live over Foxglove's WebSocket protocol while
+    /// the fleet flies (needs `--log`): `--live` alone serves on 127.0.0.1:8765 (open
+    /// it in Foxglove with "Open connection", `ws://127.0.0.1:8765`).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = protocol::log::DEFAULT_LIVE_ADDR)]
+    pub live: Option<std::net::SocketAddr>,
 }
 
 /// `agrifleet agent`.

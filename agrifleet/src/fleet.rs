@@ -181,13 +181,44 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
     cfg.wait_timeout = wait;
     cfg.rejoin_grace = rejoin_grace;
     cfg.transport_name = transport_name(kind).into();
+    // Kept alive to the end of the mission: dropping it stops the server.
+    let live = match args.live {
+        Some(addr) => {
+            if cfg.log.is_none() {
+                bail!("--live serves what the coordinator records: give --log FILE too");
+            }
+            let view = Arc::new(protocol::log::LiveView::start(addr)?);
+            tracing::info!(
+                "live view on ws://{} (Foxglove: Open connection)",
+                view.addr()
+            );
+            cfg.live = Some(view.clone());
+            Some(view)
+        }
+        None => None,
+    };
     tracing::info!(
         fleet = fleet.as_str(),
         transport = cfg.transport_name,
         "coordinator up"
     );
+    // A bar on a terminal; in a log file (as under `up`), a line every 5 s instead.
+    let bar = std::io::IsTerminal::is_terminal(&std::io::stderr()).then(coordinator_bar);
+    if let Some(bar) = &bar {
+        let bar = bar.clone();
+        cfg.on_progress = Some(coordinator::run::OnProgress(Arc::new(move |p| {
+            bar.set_length(p.to_cover.max(1));
+            bar.set_position(p.covered.min(p.to_cover));
+            bar.set_message(format!("sim {:.0} s, {} UAVs flying", p.sim_s, p.live));
+        })));
+    }
     let stop = stop_flag();
-    let report = coordinator::run::run(bus, &cfg, &stop)?;
+    let result = coordinator::run::run(bus, &cfg, &stop);
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    let report = result?;
+    drop(live);
     tracing::info!(
         outcome = report.outcome,
         coverage = report.coverage_fraction,
@@ -375,6 +406,9 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
     if let Some(f) = args.time_factor {
         coord_args.extend(["--time-factor".into(), f.to_string()]);
     }
+    if let Some(addr) = args.live {
+        coord_args.extend(["--live".into(), addr.to_string()]);
+    }
     let _ = std::fs::remove_file(&args.report);
     let started = Instant::now();
     let mut coord = spawn(&exe, "coordinator", &coord_args, &args.logs_dir)?;
@@ -399,6 +433,9 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
         transport_name(kind),
         args.logs_dir.display()
     );
+    if let Some(addr) = args.live {
+        println!("live view: ws://{addr} (Foxglove: Open connection)");
+    }
     let mut progress = if args.quiet {
         None
     } else {
@@ -594,6 +631,18 @@ impl Progress {
     fn finish(self) {
         self.bar.finish_and_clear();
     }
+}
+
+/// The standalone coordinator's bar: cells covered of the cells to cover.
+fn coordinator_bar() -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(1);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "flying {bar:40} {pos}/{len} cells covered, {msg} ({elapsed})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar
 }
 
 fn watch_progress(

@@ -127,7 +127,19 @@ pub fn load(path: &Path) -> Result<LoadedLog> {
     let stream = reader
         .raw_messages()
         .with_context(|| format!("{} is not an MCAP file", path.display()))?;
+    // On stderr, drawn only on a terminal; a spinner when the file has no count.
+    let bar = match reader.message_count() {
+        Some(n) => indicatif::ProgressBar::new(n),
+        None => indicatif::ProgressBar::new_spinner(),
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "reading {bar:40} {human_pos}/{human_len} messages ({elapsed})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     for m in stream {
+        bar.inc(1);
         let m = match m {
             Ok(m) => m,
             Err(e) => {
@@ -161,6 +173,7 @@ pub fn load(path: &Path) -> Result<LoadedLog> {
             }
         }
     }
+    bar.finish_and_clear();
     Ok(log)
 }
 

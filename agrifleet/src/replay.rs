@@ -644,6 +644,14 @@ fn verify(args: &ReplayArgs) -> Result<ExitCode> {
     order.sort_by_key(|&i| (cost_rank(&calls[i].planner), i));
     let next = AtomicUsize::new(0);
     let mut results: Vec<Option<(Verdict, f64)>> = (0..calls.len()).map(|_| None).collect();
+    // On stderr, drawn only on a terminal.
+    let bar = indicatif::ProgressBar::new(calls.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "verifying {bar:40} {pos}/{len} planning calls ({elapsed}, {eta} left)",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
@@ -667,6 +675,7 @@ fn verify(args: &ReplayArgs) -> Result<ExitCode> {
                                 })
                         };
                         done.push((i, verdict, t.elapsed().as_secs_f64()));
+                        bar.inc(1);
                     }
                     done
                 })
@@ -685,6 +694,7 @@ fn verify(args: &ReplayArgs) -> Result<ExitCode> {
             }
         }
     });
+    bar.finish_and_clear();
     let mut tallies: BTreeMap<String, PlannerTally> = BTreeMap::new();
     let mut failures = Vec::new();
     for (call, r) in calls.iter().zip(results) {

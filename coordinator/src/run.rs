@@ -5,7 +5,7 @@
 
 pub use crate::mission::{
     CLEANUP_AFTER_DONE_S, EGA_FLEET_PLANNER, EGA_REMAINDER_PLANNER, GLOBAL_REPLAN_INTERVAL_S,
-    MissionReport, RemainderCall, STUCK_UNSAFE_S, UavReport,
+    MissionReport, Progress, RemainderCall, STUCK_UNSAFE_S, UavReport,
 };
 use crate::mission::{Host, Input, Mission, MissionError, Outputs, RunFigures};
 use protocol::log::{Recorder, RecorderHandle, RecorderOptions};
@@ -44,6 +44,23 @@ pub struct CoordinatorRunConfig {
     /// How long an agent whose liveliness vanished mid-tick may take to come back
     /// before it counts as lost and its cells go to the others. Default 2 s.
     pub rejoin_grace: Duration,
+    /// Where the recorder also sends the log's Foxglove messages as it writes them
+    /// (a live view); only with `log`. Default none.
+    pub live: Option<std::sync::Arc<dyn protocol::log::FoxgloveSink>>,
+    /// Called after every tick with the mission's figures (a progress bar). Without
+    /// it the coordinator logs them every 5 s instead. Default none.
+    pub on_progress: Option<OnProgress>,
+}
+
+/// A progress callback: the mission's figures after each tick. Called on the
+/// coordinator's loop: it must be quick.
+#[derive(Clone)]
+pub struct OnProgress(pub Arc<dyn Fn(&Progress) + Send + Sync>);
+
+impl std::fmt::Debug for OnProgress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("OnProgress")
+    }
 }
 
 impl CoordinatorRunConfig {
@@ -62,6 +79,8 @@ impl CoordinatorRunConfig {
             drain_timeout: Duration::from_secs(10),
             transport_name: String::new(),
             rejoin_grace: Duration::from_secs(2),
+            live: None,
+            on_progress: None,
         }
     }
 }
@@ -110,11 +129,12 @@ pub fn run(
     let fleet = &cfg.fleet;
     let mut mission = Mission::new(scenario.clone(), cfg.step_s, cfg.time_factor)?;
     let recorder: Option<RecorderHandle> = match &cfg.log {
-        Some(path) => Some(Recorder::spawn(
+        Some(path) => Some(Recorder::spawn_with_sink(
             transport.clone(),
             fleet,
             path,
             RecorderOptions::default(),
+            cfg.live.clone(),
         )?),
         None => None,
     };
@@ -151,7 +171,9 @@ pub fn run(
         out.send(t0, clock)?;
         bus.fly_tick(&mut mission, &mut out, cfg, stop)?;
         mission.end_tick(&mut Sink(&mut out), &host)?;
-        if last_progress_log.elapsed() >= Duration::from_secs(5) {
+        if let Some(OnProgress(f)) = &cfg.on_progress {
+            f(&mission.progress());
+        } else if last_progress_log.elapsed() >= Duration::from_secs(5) {
             last_progress_log = Instant::now();
             let p = mission.progress();
             tracing::info!(

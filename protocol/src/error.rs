@@ -128,6 +128,15 @@ pub enum Error {
         detail: String,
     },
 
+    /// The live view's server could not start.
+    #[error("live view on {addr}: {detail}")]
+    Live {
+        /// The address it was to serve on.
+        addr: String,
+        /// What failed.
+        detail: String,
+    },
+
     /// A background thread (recorder, bench peer) panicked or could not be started.
     #[error("{what} thread failed: {detail}")]
     Thread {

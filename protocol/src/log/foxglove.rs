@@ -68,6 +68,15 @@ pub const POSES_IN_FRAME: FoxgloveSchema = FoxgloveSchema {
     text: include_str!("../../schemas/foxglove/PosesInFrame.json"),
 };
 
+/// Every Foxglove channel of the log: topic and schema.
+pub const CHANNELS: [(&str, FoxgloveSchema); 5] = [
+    (TOPIC_FIELD, GRID),
+    (TOPIC_UAV_POSES, POSES_IN_FRAME),
+    (TOPIC_ROUTES, SCENE_UPDATE),
+    (TOPIC_FLOWN, SCENE_UPDATE),
+    (TOPIC_OBSTACLES, SCENE_UPDATE),
+];
+
 /// MCAP schema encoding of the Foxglove channels.
 pub const SCHEMA_ENCODING: &str = "jsonschema";
 /// MCAP message encoding of the Foxglove channels.

@@ -24,17 +24,21 @@
 //! core), [`LogReader`], [`replay`], [`recover`].
 
 pub mod foxglove;
+#[cfg(feature = "live")]
+mod live;
 mod reader;
 mod recorder;
 mod recover;
 mod replay;
 mod writer;
 
+#[cfg(feature = "live")]
+pub use live::{DEFAULT_LIVE_ADDR, LiveView};
 pub use reader::{LogMessage, LogReader, LogSummary, RawLogMessage, TopicSummary};
 pub use recorder::{Recorder, RecorderHandle, RecorderOptions};
 pub use recover::{RecoverReport, recover};
 pub use replay::{ReplayOptions, ReplaySpeed, ReplayStats, replay};
-pub use writer::{LogOptions, LogStats, LogWriter};
+pub use writer::{FoxgloveSink, LogOptions, LogStats, LogWriter};
 
 /// MCAP profile of agrifleet logs.
 pub const PROFILE: &str = "agrifleet";

@@ -132,6 +132,15 @@ impl LogReader {
         matches!(::mcap::Summary::read(&self.data), Ok(Some(_)))
     }
 
+    /// Messages in the file (every channel), as its statistics record counts them;
+    /// `None` for a file without a summary (its recorder was killed).
+    pub fn message_count(&self) -> Option<u64> {
+        match ::mcap::Summary::read(&self.data) {
+            Ok(Some(s)) => s.stats.map(|st| st.message_count),
+            _ => None,
+        }
+    }
+
     /// Every message, in file order, undecoded.
     pub fn raw_messages(&self) -> Result<impl Iterator<Item = Result<RawLogMessage>> + '_> {
         // Truncated files have no end magic; without this option the stream would

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use super::{LogOptions, LogStats, LogWriter};
+use super::{FoxgloveSink, LogOptions, LogStats, LogWriter};
 use crate::error::{Error, Result};
 use crate::topic::{self, FleetId};
 use crate::transport::{Subscription, Transport};
@@ -93,9 +93,24 @@ impl Recorder {
         path: impl AsRef<Path>,
         options: RecorderOptions,
     ) -> Result<RecorderHandle> {
+        Recorder::spawn_with_sink(transport, fleet, path, options, None)
+    }
+
+    /// [`Recorder::spawn`], also sending every Foxglove message it derives to `sink`
+    /// (a live view) as it logs it.
+    pub fn spawn_with_sink(
+        transport: Arc<dyn Transport>,
+        fleet: &FleetId,
+        path: impl AsRef<Path>,
+        options: RecorderOptions,
+        sink: Option<Arc<dyn FoxgloveSink>>,
+    ) -> Result<RecorderHandle> {
         let path = path.as_ref().to_owned();
         let subscription = transport.subscribe_batched(&topic::all(fleet), RECORDER_LATENCY)?;
-        let writer = LogWriter::create(&path, fleet, &options.log)?;
+        let mut writer = LogWriter::create(&path, fleet, &options.log)?;
+        if let Some(sink) = sink {
+            writer = writer.with_sink(sink);
+        }
         let token = match &options.token_name {
             Some(name) => Some(transport.declare_token(&topic::liveliness(fleet, name)?)?),
             None => None,

@@ -59,6 +59,13 @@ pub struct LogStats {
     pub per_topic: BTreeMap<String, u64>,
 }
 
+/// Where a writer also sends its Foxglove messages as it writes them, e.g. a live
+/// view ([`super::LiveView`]). Called on the writer's thread: it must not block.
+pub trait FoxgloveSink: Send + Sync + std::fmt::Debug {
+    /// One derived message, with the wall time (ns since the epoch) it is logged at.
+    fn log(&self, message: &foxglove::FoxgloveMessage, time_ns: u64);
+}
+
 /// Writes an agrifleet MCAP log.
 pub struct LogWriter<W: Write + Seek = BufWriter<File>> {
     out: Writer<W>,
@@ -69,6 +76,7 @@ pub struct LogWriter<W: Write + Seek = BufWriter<File>> {
     fox_schemas: HashMap<&'static str, u16>,
     fox_channels: HashMap<&'static str, (u16, u32)>,
     fox: FoxgloveState,
+    sink: Option<std::sync::Arc<dyn FoxgloveSink>>,
     stats: LogStats,
 }
 
@@ -150,8 +158,16 @@ impl<W: Write + Seek> LogWriter<W> {
             fox_schemas: HashMap::new(),
             fox_channels: HashMap::new(),
             fox: FoxgloveState::new(),
+            sink: None,
             stats: LogStats::default(),
         })
+    }
+
+    /// Also sends every Foxglove message to `sink` (written or not: with
+    /// [`LogOptions::foxglove`] off the sink still gets them).
+    pub fn with_sink(mut self, sink: std::sync::Arc<dyn FoxgloveSink>) -> Self {
+        self.sink = Some(sink);
+        self
     }
 
     /// Logs one message as received from the bus. Returns `Ok(false)` (and counts
@@ -182,9 +198,14 @@ impl<W: Write + Seek> LogWriter<W> {
         self.stats.messages_logged += 1;
         self.stats.bytes_logged += payload.len() as u64;
         *self.stats.per_topic.entry(topic.to_owned()).or_insert(0) += 1;
-        if self.options.foxglove {
+        if self.options.foxglove || self.sink.is_some() {
             for m in self.fox.on_envelope(&envelope) {
-                self.write_foxglove(&m, t)?;
+                if let Some(sink) = &self.sink {
+                    sink.log(&m, t);
+                }
+                if self.options.foxglove {
+                    self.write_foxglove(&m, t)?;
+                }
             }
         }
         Ok(true)
