@@ -60,6 +60,36 @@ pub enum Command {
     /// Write a scenario in local metres from a field drawn as GeoJSON in WGS84 lon/lat
     /// (its boundary, obstacles, hidden obstacles and zones), to edit.
     Import(ImportArgs),
+    /// Fleet keys for mutual TLS: a fleet CA and one identity per process.
+    #[command(subcommand)]
+    Keys(KeysCommand),
+}
+
+/// `agrifleet keys ...`.
+#[derive(Debug, Subcommand)]
+pub enum KeysCommand {
+    /// Make a fleet CA, the identities `coordinator`, `replay`, `observer` and
+    /// `uav-0` .. `uav-<N-1>` (certificates with the identity as common name), and a
+    /// zenoh configuration per process; use them with `--keys DIR`.
+    Init(KeysInitArgs),
+}
+
+/// `agrifleet keys init`.
+#[derive(Debug, Args)]
+pub struct KeysInitArgs {
+    /// The fleet id the keys are for (processes of another fleet refuse them).
+    #[arg(long)]
+    pub fleet: String,
+    /// UAV identities to make.
+    #[arg(long)]
+    pub uavs: u32,
+    /// Folder to write them to.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Host names or addresses the processes are dialled by (repeat for several);
+    /// TLS checks the dialled name against the certificate.
+    #[arg(long, default_values_t = ["localhost".to_string(), "127.0.0.1".to_string()])]
+    pub host: Vec<String>,
 }
 
 /// zenoh session roles.
@@ -92,8 +122,8 @@ pub struct BusArgs {
     /// zenoh session mode (default: router for the coordinator, peer for agents).
     #[arg(long, value_enum)]
     pub mode: Option<ZenohModeArg>,
-    /// zenoh JSON5 configuration file, applied before the options above (TLS,
-    /// access control...).
+    /// zenoh JSON5 configuration file, applied before the options above (access
+    /// control, buffers...; for mutual TLS use `--keys`).
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
     /// zenoh link lease, milliseconds: a frozen peer is seen gone after about 3/4 of it.
@@ -102,6 +132,11 @@ pub struct BusArgs {
     /// iceoryx2 file prefix (default: derived from the fleet id).
     #[arg(long)]
     pub iceoryx_prefix: Option<String>,
+    /// Fleet keys from `agrifleet keys init`: mutual TLS with this process's identity
+    /// (zenoh only; every endpoint is then `quic/HOST:PORT`, QUIC with TLS 1.3, and a
+    /// process without a certificate of the fleet's CA cannot connect).
+    #[arg(long, value_name = "DIR")]
+    pub keys: Option<PathBuf>,
 }
 
 /// `agrifleet up`.
@@ -137,6 +172,11 @@ pub struct UpArgs {
     /// with "Open connection", `ws://127.0.0.1:8765`).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = protocol::log::DEFAULT_LIVE_ADDR)]
     pub live: Option<std::net::SocketAddr>,
+    /// Fly over mutual TLS with fresh fleet keys (made in the logs folder): zenoh
+    /// links are QUIC (`quic/`), and only processes holding the fleet's certificates
+    /// connect.
+    #[arg(long)]
+    pub secure: bool,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,

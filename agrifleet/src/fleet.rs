@@ -71,10 +71,14 @@ pub fn open_bus(
     bus: &BusArgs,
     kind: TransportArg,
     fleet: &FleetId,
+    identity: &str,
     default_mode: ZenohMode,
     uavs: usize,
     connect_wait: Option<Duration>,
 ) -> Result<Arc<dyn Transport>> {
+    if bus.keys.is_some() && kind != TransportArg::Zenoh {
+        bail!("--keys secures zenoh links; iceoryx2 stays on one host and takes no keys");
+    }
     let config = match kind {
         TransportArg::Zenoh => {
             let mut o = ZenohOptions {
@@ -94,6 +98,9 @@ pub fn open_bus(
             o.connect = bus.connect.clone();
             o.lease_ms = bus.lease_ms;
             o.config_file = bus.zenoh_config.clone();
+            if let Some(dir) = &bus.keys {
+                o.tls = Some(crate::keys::load(dir, fleet.as_str(), identity)?);
+            }
             // Wait for a ground station that is not up yet rather than fail at once.
             o.connect_timeout_ms = connect_wait
                 .filter(|_| !bus.connect.is_empty())
@@ -104,7 +111,16 @@ pub fn open_bus(
             TransportConfig::Iceoryx2(iceoryx_options(bus, fleet, uavs, default_mode))
         }
     };
-    transport::open(&config).context("cannot open the transport")
+    let opened = transport::open(&config).context("cannot open the transport");
+    if bus.keys.is_some() {
+        // With keys a refused certificate looks like an unreachable peer here; the
+        // other side logs the reason.
+        return opened.context(
+            "with --keys: is the peer up, dialled by a name its certificate holds \
+             (keys init --host), and are both identities from the same fleet CA?",
+        );
+    }
+    opened
 }
 
 fn transport_name(kind: TransportArg) -> &'static str {
@@ -165,6 +181,7 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
         &args.bus,
         kind,
         &fleet,
+        crate::keys::COORDINATOR,
         ZenohMode::Router,
         scenario.fleet().starts.len(),
         Some(wait),
@@ -241,7 +258,16 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
     let fleet = fleet_id(&args.bus, local.as_ref())?;
     let kind = transport_kind(&args.bus, local.as_ref());
     let uavs = local.as_ref().map_or(16, |s| s.fleet().starts.len());
-    let bus = open_bus(&args.bus, kind, &fleet, ZenohMode::Peer, uavs, Some(wait))?;
+    let identity = crate::keys::uav(args.id);
+    let bus = open_bus(
+        &args.bus,
+        kind,
+        &fleet,
+        &identity,
+        ZenohMode::Peer,
+        uavs,
+        Some(wait),
+    )?;
     let stop = stop_flag();
     let scenario = match local {
         Some(s) => s,
@@ -350,8 +376,12 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
         zenoh_config: None,
         lease_ms: None,
         iceoryx_prefix: None,
+        keys: None,
     };
     let kind = transport_kind(&bus_args, Some(&scenario));
+    if args.secure && kind != TransportArg::Zenoh {
+        bail!("--secure flies over zenoh with mutual TLS (QUIC); iceoryx2 stays on one host");
+    }
     // A fleet id of its own, so parallel runs on one machine never hear each other.
     let fleet = format!(
         "{}-{}",
@@ -369,8 +399,17 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
     ];
     let mut coord_bus = Vec::new();
     let mut agent_bus = Vec::new();
+    let mut bus_args = bus_args;
+    if args.secure {
+        let keys = crate::keys::fresh(&args.logs_dir, &fleet, n as u32)?;
+        common.extend(["--keys".into(), keys.display().to_string()]);
+        bus_args.keys = Some(keys);
+    }
     if kind == TransportArg::Zenoh {
-        let endpoint = protocol::transport::zenoh::free_loopback_endpoint()?;
+        let mut endpoint = protocol::transport::zenoh::free_loopback_endpoint()?;
+        if args.secure {
+            endpoint = endpoint.replacen("tcp/", "quic/", 1);
+        }
         // The coordinator routes; agents are its clients (zenoh peers do not forward
         // for each other). A killed agent is seen gone
         // when its TCP link closes, a frozen one after 3/4 of the lease.
@@ -666,7 +705,15 @@ fn watch_progress(
     // The coordinator may not listen yet; retry briefly.
     let deadline = Instant::now() + Duration::from_secs(5);
     let bus = loop {
-        match open_bus(&b, kind, &fleet, ZenohMode::Client, uavs, None) {
+        match open_bus(
+            &b,
+            kind,
+            &fleet,
+            crate::keys::OBSERVER,
+            ZenohMode::Client,
+            uavs,
+            None,
+        ) {
             Ok(bus) => break bus,
             Err(_) if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(200)),
             Err(e) => {

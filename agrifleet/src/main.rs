@@ -7,6 +7,7 @@ mod export;
 mod fleet;
 mod import;
 mod inspect;
+mod keys;
 mod plan;
 mod replay;
 
@@ -29,6 +30,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => replay::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Import(args) => import::run(args),
+        Command::Keys(cli::KeysCommand::Init(args)) => keys::run_init(args),
     };
     match result {
         Ok(code) => code,

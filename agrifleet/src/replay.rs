@@ -84,6 +84,10 @@ pub struct ReplayArgs {
     /// iceoryx2 file prefix (default: derived from the fleet id).
     #[arg(long)]
     pub iceoryx_prefix: Option<String>,
+    /// Fleet keys from `agrifleet keys init`: replay as the `replay` identity over
+    /// mutual TLS (endpoints `quic/HOST:PORT`).
+    #[arg(long, value_name = "DIR")]
+    pub keys: Option<PathBuf>,
 }
 
 /// Runs `agrifleet replay`.
@@ -215,11 +219,13 @@ fn publish(args: &ReplayArgs) -> Result<ExitCode> {
         zenoh_config: args.zenoh_config.clone(),
         lease_ms: None,
         iceoryx_prefix: args.iceoryx_prefix.clone(),
+        keys: args.keys.clone(),
     };
     let bus = crate::fleet::open_bus(
         &bus_args,
         args.transport,
         &fleet,
+        crate::keys::REPLAY,
         protocol::transport::zenoh::ZenohMode::Peer,
         16,
         Some(Duration::from_secs(10)),

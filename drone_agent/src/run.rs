@@ -147,6 +147,10 @@ impl Inputs {
 }
 
 /// The coordinator's liveliness as the loop follows it: when it was lost.
+/// Longest an agent waits after its last message for the coordinator to take it
+/// and leave.
+const FAREWELL_LINGER: Duration = Duration::from_secs(2);
+
 struct Coordinator {
     watch: LivelinessWatch,
     lost_at: Option<Instant>,
@@ -174,6 +178,19 @@ impl Coordinator {
             }
         }
         Ok(())
+    }
+
+    /// Waits, at most `limit`, for the coordinator to leave: it does once it has
+    /// every agent's last message, so an agent that exits only then loses nothing
+    /// its link still held (a QUIC connection drops unsent data when closed).
+    fn wait_gone(&mut self, limit: Duration) {
+        let deadline = Instant::now() + limit;
+        while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+            match self.watch.recv_timeout(left) {
+                Ok(Some(LivelinessEvent::Vanished(_))) | Err(_) => return,
+                Ok(_) => {}
+            }
+        }
     }
 
     /// Whether the agent has held for `failsafe` without the coordinator.
@@ -298,7 +315,9 @@ fn fly(
         }
         // The mission ended: send the last telemetry with the message count and stop.
         if node.ended().is_some() {
-            return Ok(node.farewell(bus)?);
+            let summary = node.farewell(bus)?;
+            coordinator.wait_gone(FAREWELL_LINGER);
+            return Ok(summary);
         }
         let Some(tick) = node.next_step().map(|(_, s)| s.tick) else {
             // Reports that came in while the tick was flown are applied before the

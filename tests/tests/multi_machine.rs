@@ -99,13 +99,44 @@ struct Fleet {
 impl Fleet {
     /// The shipped orchard: coordinator at `time_factor` (a router with a report and a
     /// log) and three agents (clients) started with `agent_args`; the drones know only
-    /// the ground station's address and the fleet, no scenario file.
-    fn start(test: u32, dir: &Path, time_factor: &str, agent_args: &[&str]) -> Fleet {
+    /// the ground station's address and the fleet, no scenario file. `secure`: fleet
+    /// keys made for the ground station's three addresses, every link QUIC with
+    /// mutual TLS.
+    fn start(test: u32, dir: &Path, time_factor: &str, agent_args: &[&str], secure: bool) -> Fleet {
         let tag = format!("{}{test}", std::process::id() % 10_000);
         let hosts = make_hosts(&tag, 3).unwrap_or_else(|e| {
             panic!("cannot make network namespaces ({e}): these tests need root and iproute2")
         });
         let fleet = format!("netns-{tag}");
+        let (scheme, keys): (&str, Vec<&str>) = if secure {
+            // The addresses the drones dial: the certificates must name them.
+            let args = [
+                "keys",
+                "init",
+                "--fleet",
+                &fleet,
+                "--uavs",
+                "3",
+                "--out",
+                "keys",
+                "--host",
+                "10.77.1.1",
+                "--host",
+                "10.77.2.1",
+                "--host",
+                "10.77.3.1",
+            ];
+            let o = agrifleet_tests::run(dir, &args, Duration::from_secs(60));
+            assert!(
+                o.status.success(),
+                "keys init: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            ("quic", vec!["--keys", "keys"])
+        } else {
+            ("tcp", Vec::new())
+        };
+        let listen = format!("{scheme}/0.0.0.0:7447");
         let log =
             |name: &str| std::fs::File::create(dir.join(format!("{name}.log"))).expect("log file");
         let bin = agrifleet_bin();
@@ -126,7 +157,7 @@ impl Fleet {
                 "--mode",
                 "router",
                 "--listen",
-                "tcp/0.0.0.0:7447",
+                &listen,
                 "--lease-ms",
                 "1000",
                 "--time-factor",
@@ -136,6 +167,7 @@ impl Fleet {
                 "--log",
                 "fleet.mcap",
             ])
+            .args(&keys)
             .current_dir(dir)
             .stdout(Stdio::null())
             .stderr(log("coordinator"))
@@ -155,13 +187,14 @@ impl Fleet {
                         "--fleet",
                         &fleet,
                         "--connect",
-                        &format!("tcp/10.77.{i}.1:7447"),
+                        &format!("{scheme}/10.77.{i}.1:7447"),
                         "--mode",
                         "client",
                         "--lease-ms",
                         "1000",
                     ])
                     .args(agent_args)
+                    .args(&keys)
                     .current_dir(dir)
                     .stdout(Stdio::null())
                     .stderr(log(&format!("uav-{}", i - 1)))
@@ -204,9 +237,20 @@ impl Fleet {
 
 #[test]
 fn coordinator_and_agents_on_separate_hosts() {
+    fly_across_hosts(0, false);
+}
+
+/// The same across hosts with fleet keys: QUIC links with mutual TLS, the drones'
+/// certificates checked by the ground station and the ground station's by them.
+#[test]
+fn a_keyed_fleet_flies_across_hosts() {
+    fly_across_hosts(3, true);
+}
+
+fn fly_across_hosts(test: u32, secure: bool) {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = scratch("netns");
-    let mut fleet = Fleet::start(0, dir.path(), "inf", &[]);
+    let mut fleet = Fleet::start(test, dir.path(), "inf", &[], secure);
     let status = wait_status(&mut fleet.coordinator, Duration::from_secs(600));
     for a in &mut fleet.agents {
         wait_status(a, Duration::from_secs(30));
@@ -228,7 +272,7 @@ fn coordinator_and_agents_on_separate_hosts() {
 fn a_link_cut_and_healed_in_time_changes_nothing() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = scratch("netns-heal");
-    let mut fleet = Fleet::start(1, dir.path(), "20", &[]);
+    let mut fleet = Fleet::start(1, dir.path(), "20", &[], false);
     fleet.flying(dir.path(), Duration::from_secs(3));
     fleet.link(2, false);
     std::thread::sleep(Duration::from_millis(1500));
@@ -272,7 +316,7 @@ fn a_link_cut_and_healed_in_time_changes_nothing() {
 fn a_drone_cut_off_past_its_failsafe_lands_and_the_others_cover_its_cells() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = scratch("netns-cut");
-    let mut fleet = Fleet::start(2, dir.path(), "20", &["--failsafe-s", "2"]);
+    let mut fleet = Fleet::start(2, dir.path(), "20", &["--failsafe-s", "2"], false);
     fleet.flying(dir.path(), Duration::from_secs(3));
     fleet.link(2, false);
     let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();

@@ -21,7 +21,7 @@
 
 use std::collections::HashMap;
 use std::net::TcpListener;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::mpsc::channel;
 use std::sync::{Arc, Mutex};
 
@@ -98,6 +98,25 @@ pub struct ZenohOptions {
     /// ground station waits for it instead of failing. `None` keeps zenoh's default
     /// (a client gives up at once).
     pub connect_timeout_ms: Option<i64>,
+    /// Mutual TLS: every link is QUIC (`quic/...`, TLS 1.3), this process proves
+    /// itself with its certificate and accepts only peers whose certificate the fleet
+    /// CA signed. `None`: links as the endpoints and the config file say.
+    ///
+    /// QUIC rather than zenoh's `tls/` links: zenoh-link-tls 1.10 reads and writes
+    /// one rustls stream from two tasks at once (zenoh issue #2557), which corrupted
+    /// an agent's memory within seconds of a fleet flight here.
+    pub tls: Option<ZenohTls>,
+}
+
+/// The files of one process's fleet identity (PEM), for mutual TLS.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ZenohTls {
+    /// The fleet CA's certificate: peers must present a certificate it signed.
+    pub root_ca: PathBuf,
+    /// This process's certificate, signed by the fleet CA.
+    pub certificate: PathBuf,
+    /// Its private key.
+    pub private_key: PathBuf,
 }
 
 impl Default for ZenohOptions {
@@ -111,6 +130,7 @@ impl Default for ZenohOptions {
             config_file: None,
             express: true,
             connect_timeout_ms: None,
+            tls: None,
         }
     }
 }
@@ -206,11 +226,36 @@ impl ZenohOptions {
             )?,
             (None, true) => {}
         }
+        // QUIC in one ordered stream: zenoh's default opens a stream per priority,
+        // and control messages (liveliness, declarations) then overtake or fall
+        // behind the data they belong with; the fleet relies on TCP's single order.
+        let ordered = |endpoints: &[String]| -> Vec<String> {
+            endpoints
+                .iter()
+                .map(|e| {
+                    if !e.starts_with("quic/") || e.contains("multistream=") {
+                        return e.clone();
+                    }
+                    // Metadata (`?k=v;k=v`) comes before the config (`#...`).
+                    let (head, config) = e.split_at(e.find('#').unwrap_or(e.len()));
+                    let sep = if head.contains('?') { ';' } else { '?' };
+                    format!("{head}{sep}multistream=0{config}")
+                })
+                .collect()
+        };
         if !self.listen.is_empty() || !from_file {
-            set("listen", "listen/endpoints", json_list(&self.listen))?;
+            set(
+                "listen",
+                "listen/endpoints",
+                json_list(&ordered(&self.listen)),
+            )?;
         }
         if !self.connect.is_empty() {
-            set("connect", "connect/endpoints", json_list(&self.connect))?;
+            set(
+                "connect",
+                "connect/endpoints",
+                json_list(&ordered(&self.connect)),
+            )?;
         }
         if let Some(ms) = self.connect_timeout_ms {
             set("connect timeout", "connect/timeout_ms", ms.to_string())?;
@@ -223,6 +268,38 @@ impl ZenohOptions {
                 });
             }
             set("lease", "transport/link/tx/lease", ms.to_string())?;
+        }
+        if let Some(tls) = &self.tls {
+            if let Some(plain) = self
+                .listen
+                .iter()
+                .chain(&self.connect)
+                .find(|e| !e.starts_with("quic/"))
+            {
+                return Err(Error::InvalidOption {
+                    option: "endpoint",
+                    reason: format!(
+                        "with fleet keys every link is QUIC with mutual TLS: write quic/HOST:PORT, not {plain}"
+                    ),
+                });
+            }
+            let path =
+                |p: &Path| serde_json::to_string(&p.display().to_string()).unwrap_or_default();
+            let tls_keys = [
+                ("root_ca_certificate", path(&tls.root_ca)),
+                ("listen_certificate", path(&tls.certificate)),
+                ("listen_private_key", path(&tls.private_key)),
+                ("connect_certificate", path(&tls.certificate)),
+                ("connect_private_key", path(&tls.private_key)),
+                ("enable_mtls", "true".into()),
+                ("verify_name_on_connect", "true".into()),
+                ("close_link_on_expiration", "true".into()),
+            ];
+            for (key, value) in tls_keys {
+                set("tls", &format!("transport/link/tls/{key}"), value)?;
+            }
+            // No plain link at all, whatever a config file says.
+            set("tls", "transport/link/protocols", r#"["quic"]"#.into())?;
         }
         if self.mode == Some(ZenohMode::Client) && self.connect.is_empty() && !from_file {
             return Err(Error::InvalidOption {
@@ -455,5 +532,46 @@ mod tests {
             .to_config()
             .expect_err("missing file");
         assert!(e.to_string().contains("missing.json5"), "{e}");
+    }
+
+    #[test]
+    fn fleet_keys_make_every_link_quic_with_mutual_tls_in_one_stream() {
+        let tls = ZenohTls {
+            root_ca: "/k/ca.crt".into(),
+            certificate: "/k/uav-1.crt".into(),
+            private_key: "/k/uav-1.key".into(),
+        };
+        let mut o = ZenohOptions::peer();
+        o.listen = vec!["quic/0.0.0.0:7447".into()];
+        o.connect = vec!["quic/10.0.0.1:7447?iface=eth0#rx_buffer_size=65535".into()];
+        o.tls = Some(tls.clone());
+        let c = o.to_config().expect("valid");
+        assert_eq!(
+            c.get_json("listen/endpoints").expect("listen"),
+            r#"["quic/0.0.0.0:7447?multistream=0"]"#
+        );
+        assert_eq!(
+            c.get_json("connect/endpoints").expect("connect"),
+            r#"["quic/10.0.0.1:7447?iface=eth0;multistream=0#rx_buffer_size=65535"]"#
+        );
+        assert_eq!(
+            c.get_json("transport/link/tls/enable_mtls").expect("mtls"),
+            "true"
+        );
+        assert_eq!(
+            c.get_json("transport/link/tls/connect_certificate")
+                .expect("cert"),
+            "\"/k/uav-1.crt\""
+        );
+        assert_eq!(
+            c.get_json("transport/link/protocols").expect("protocols"),
+            r#"["quic"]"#
+        );
+
+        let mut plain = ZenohOptions::peer();
+        plain.connect = vec!["tcp/10.0.0.1:7447".into()];
+        plain.tls = Some(tls);
+        let e = plain.to_config().expect_err("a plain link with keys");
+        assert!(e.to_string().contains("write quic/HOST:PORT"), "{e}");
     }
 }
