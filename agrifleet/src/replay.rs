@@ -66,7 +66,9 @@ pub struct ReplayArgs {
     /// Transport to publish on.
     #[arg(long, value_enum, default_value = "zenoh")]
     pub transport: TransportArg,
-    /// Publish under this fleet id (`agrifleet/<ID>/...`) instead of the recorded one.
+    /// Publish under this fleet id (`agrifleet/<ID>/...`). Default: the recorded
+    /// id with `-replay` appended, so a replay never reaches the live fleet it was
+    /// recorded from by accident; give the recorded id to replay onto it.
     #[arg(long)]
     pub fleet: Option<String>,
     /// zenoh endpoint to listen on, e.g. `tcp/0.0.0.0:7447` (repeatable).
@@ -193,7 +195,10 @@ fn publish(args: &ReplayArgs) -> Result<ExitCode> {
         .cloned()
         .or_else(|| first_fleet(&reader))
         .ok_or_else(|| anyhow!("{} names no fleet and holds no message", args.log.display()))?;
-    let fleet_name = args.fleet.clone().unwrap_or_else(|| recorded_fleet.clone());
+    let fleet_name = args
+        .fleet
+        .clone()
+        .unwrap_or_else(|| own_fleet(&recorded_fleet));
     let fleet = FleetId::new(&fleet_name).with_context(|| format!("fleet id {fleet_name:?}"))?;
     let filter = args
         .topics
@@ -387,6 +392,22 @@ pub struct PlannerTally {
     pub rerun_s: f64,
     /// Sum of recorded times, seconds.
     pub recorded_s: f64,
+}
+
+/// The fleet id a replay takes by default: the recorded one with `-replay`
+/// appended, shortened to fit a fleet id, and never the recorded one itself.
+fn own_fleet(recorded: &str) -> String {
+    let max = protocol::topic::MAX_FLEET_ID_LEN;
+    let with = |suffix: &str| {
+        let keep: String = recorded.chars().take(max - suffix.len()).collect();
+        format!("{keep}{suffix}")
+    };
+    let name = with("-replay");
+    if name == recorded {
+        with("-replay2")
+    } else {
+        name
+    }
 }
 
 /// What `replay --verify` reports.
@@ -886,4 +907,21 @@ pub fn recover(args: &crate::cli::RecoverArgs) -> Result<ExitCode> {
         (false, None) => println!("the log had no summary; every chunk was readable"),
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::own_fleet;
+    use protocol::topic::{FleetId, MAX_FLEET_ID_LEN};
+
+    #[test]
+    fn a_replay_fleet_is_a_valid_id_other_than_the_recorded_one() {
+        let long = "a".repeat(MAX_FLEET_ID_LEN - "-replay".len()) + "-replay";
+        for recorded in ["orchard-123", "single-uav-open-field-17081", long.as_str()] {
+            let own = own_fleet(recorded);
+            assert_ne!(own, recorded);
+            assert!(FleetId::new(&own).is_ok(), "{own}");
+        }
+        assert_eq!(own_fleet("orchard-123"), "orchard-123-replay");
+    }
 }

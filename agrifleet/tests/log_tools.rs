@@ -301,36 +301,50 @@ fn replay_verify_names_the_call_whose_inputs_changed() {
 
 #[test]
 fn replay_publishes_every_wire_message() {
+    replay_onto(Some(&format!("replay-test-{}", std::process::id())));
+}
+
+/// Without `--fleet` a replay publishes under a fleet id of its own, never the
+/// recorded one a live fleet may still fly under.
+#[test]
+fn replay_takes_a_fleet_id_of_its_own_by_default() {
+    replay_onto(None);
+}
+
+/// Replays a fresh flight's log onto a zenoh router, `--fleet fleet` or none, and
+/// checks every wire message arrives under the fleet id it should.
+fn replay_onto(fleet: Option<&str>) {
     use protocol::transport::zenoh::{ZenohOptions, free_loopback_endpoint};
     use protocol::transport::{TransportConfig, open};
     let dir = tempdir();
     let log = fly(dir.path());
-    let wire = LogReader::open(&log)
-        .expect("log")
-        .summary()
-        .expect("summary")
-        .wire_messages;
+    let reader = LogReader::open(&log).expect("log");
+    let wire = reader.summary().expect("summary").wire_messages;
+    let recorded = reader
+        .metadata()
+        .get("fleet")
+        .cloned()
+        .expect("a recorded fleet");
+    // Without --fleet the id is the replay's to choose: listen to every fleet.
+    let pattern = match fleet {
+        Some(f) => protocol::topic::all(&FleetId::new(f).expect("fleet id")),
+        None => protocol::topic::Pattern::parse("agrifleet/**").expect("a pattern"),
+    };
+    let fleet_of = |topic: &str| topic.split('/').nth(1).unwrap_or_default().to_string();
     let endpoint = free_loopback_endpoint().expect("a free port");
     let bus = open(&TransportConfig::Zenoh(
         ZenohOptions::router().listen(endpoint.clone()),
     ))
     .expect("a zenoh router");
-    let fleet = format!("replay-test-{}", std::process::id());
-    let sub = bus
-        .subscribe(&protocol::topic::all(
-            &FleetId::new(&fleet).expect("fleet id"),
-        ))
-        .expect("subscribed");
+    let sub = bus.subscribe(&pattern).expect("subscribed");
     let child_dir = dir.path().to_path_buf();
-    let args: Vec<String> = [
+    let mut args: Vec<String> = [
         "replay",
         "--fast",
         "--mode",
         "client",
         "--connect",
         &endpoint,
-        "--fleet",
-        &fleet,
         "--delay",
         "1.5",
         s(&log),
@@ -338,6 +352,9 @@ fn replay_publishes_every_wire_message() {
     .iter()
     .map(|a| a.to_string())
     .collect();
+    if let Some(f) = fleet {
+        args.extend(["--fleet".to_string(), f.to_string()]);
+    }
     let replay = std::thread::spawn(move || {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
         run(&child_dir, &a, Duration::from_secs(120))
@@ -349,11 +366,15 @@ fn replay_publishes_every_wire_message() {
             .recv_timeout(Duration::from_millis(200))
             .expect("subscription open")
         {
-            assert!(
-                d.topic.starts_with(&format!("agrifleet/{fleet}/")),
-                "{}",
-                d.topic
-            );
+            let published = fleet_of(&d.topic);
+            match fleet {
+                Some(f) => assert_eq!(published, f, "{}", d.topic),
+                None => assert!(
+                    published != recorded && published.ends_with("-replay"),
+                    "{} (recorded as {recorded})",
+                    d.topic
+                ),
+            }
             protocol::codec::decode(&d.payload).expect("recorded bytes decode");
             got += 1;
         }
