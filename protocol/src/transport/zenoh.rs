@@ -108,6 +108,10 @@ pub struct ZenohOptions {
     pub tls: Option<ZenohTls>,
 }
 
+/// Largest message a zenoh link reassembles: the codec's limit and 64 KiB for
+/// zenoh's own headers.
+pub const MAX_LINK_MESSAGE_BYTES: usize = crate::codec::MAX_MESSAGE_BYTES + (64 << 10);
+
 /// The files of one process's fleet identity (PEM), for mutual TLS.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct ZenohTls {
@@ -257,6 +261,14 @@ impl ZenohOptions {
                 json_list(&ordered(&self.connect)),
             )?;
         }
+        // A message the codec would refuse is refused by the link before it is
+        // reassembled (zenoh's own default accepts 1 GiB into its buffers); the
+        // margin is for zenoh's headers around a payload at the codec's limit.
+        set(
+            "max message size",
+            "transport/link/rx/max_message_size",
+            MAX_LINK_MESSAGE_BYTES.to_string(),
+        )?;
         if let Some(ms) = self.connect_timeout_ms {
             set("connect timeout", "connect/timeout_ms", ms.to_string())?;
         }
@@ -566,6 +578,11 @@ mod tests {
         assert_eq!(
             c.get_json("transport/link/protocols").expect("protocols"),
             r#"["quic"]"#
+        );
+        assert_eq!(
+            c.get_json("transport/link/rx/max_message_size")
+                .expect("max message size"),
+            MAX_LINK_MESSAGE_BYTES.to_string()
         );
 
         let mut plain = ZenohOptions::peer();
