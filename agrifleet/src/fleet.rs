@@ -100,6 +100,13 @@ pub fn open_bus(
             o.config_file = bus.zenoh_config.clone();
             if let Some(dir) = &bus.keys {
                 o.tls = Some(crate::keys::load(dir, fleet.as_str(), identity)?);
+                // The coordinator's file carries the fleet's access control.
+                if o.config_file.is_none() && identity == crate::keys::COORDINATOR {
+                    o.config_file = crate::keys::zenoh_config_file(dir, identity);
+                    if bus.mode.is_none() {
+                        o.mode = Some(default_mode);
+                    }
+                }
             }
             // Wait for a ground station that is not up yet rather than fail at once.
             o.connect_timeout_ms = connect_wait

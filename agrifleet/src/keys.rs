@@ -114,9 +114,10 @@ pub fn init(fleet: &str, uavs: u32, hosts: &[String], out: &Path) -> Result<Keys
         write_file(&out.join(format!("{name}.crt")), &cert.pem(), false)?;
         write_file(&out.join(format!("{name}.key")), &key.serialize_pem(), true)?;
         let files = identity_files(&out, name);
+        let acl = (name == COORDINATOR).then(|| access_control(fleet, uavs));
         write_file(
             &out.join("zenoh").join(format!("{name}.json5")),
-            &zenoh_config(&files)?,
+            &zenoh_config(&files, acl)?,
             false,
         )?;
     }
@@ -141,11 +142,89 @@ fn identity_files(dir: &Path, name: &str) -> ZenohTls {
     }
 }
 
+/// The coordinator's access control, enforced by its router on every link by the
+/// peer certificate's common name: `uav-<id>` may publish only its own hello,
+/// telemetry, obstacle, applied and planning topics and its own liveliness token;
+/// `observer` only reads; `replay` (the operator's tool) may publish anything. Every
+/// identity reads the fleet's topics, and only the coordinator itself (the router's
+/// own session) publishes plans, clock, status, field, coverage and scenario.
+/// Anything else is denied.
+pub fn access_control(fleet: &str, uavs: u32) -> serde_json::Value {
+    let all = format!("agrifleet/{fleet}/**");
+    let mut rules = vec![
+        serde_json::json!({
+            "id": "read",
+            "messages": ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query", "query"],
+            "flows": ["ingress"],
+            "permission": "allow",
+            "key_exprs": [all],
+        }),
+        serde_json::json!({
+            "id": "deliver",
+            "messages": ["put", "delete", "declare_subscriber", "liveliness_token",
+                         "declare_liveliness_subscriber", "liveliness_query", "query", "reply",
+                         "declare_queryable"],
+            "flows": ["egress"],
+            "permission": "allow",
+            "key_exprs": [all],
+        }),
+        serde_json::json!({
+            "id": "replay",
+            "messages": ["put", "delete", "liveliness_token"],
+            "flows": ["ingress"],
+            "permission": "allow",
+            "key_exprs": ["agrifleet/**"],
+        }),
+    ];
+    let mut subjects = vec![
+        serde_json::json!({ "id": OBSERVER, "cert_common_names": [OBSERVER] }),
+        serde_json::json!({ "id": REPLAY, "cert_common_names": [REPLAY] }),
+    ];
+    let mut policies = vec![
+        serde_json::json!({ "rules": ["read", "deliver"], "subjects": [OBSERVER] }),
+        serde_json::json!({ "rules": ["read", "deliver", "replay"], "subjects": [REPLAY] }),
+    ];
+    for id in 0..uavs {
+        let me = uav(id);
+        let own: Vec<String> = ["hello", "telemetry", "obstacle", "applied", "planning"]
+            .iter()
+            .map(|t| format!("agrifleet/{fleet}/{t}/{me}"))
+            .collect();
+        rules.push(serde_json::json!({
+            "id": format!("{me}-publishes"),
+            "messages": ["put", "delete"],
+            "flows": ["ingress"],
+            "permission": "allow",
+            "key_exprs": own,
+        }));
+        rules.push(serde_json::json!({
+            "id": format!("{me}-alive"),
+            "messages": ["liveliness_token"],
+            "flows": ["ingress"],
+            "permission": "allow",
+            "key_exprs": [format!("agrifleet/{fleet}/alive/{me}")],
+        }));
+        subjects.push(serde_json::json!({ "id": me, "cert_common_names": [me] }));
+        policies.push(serde_json::json!({
+            "rules": ["read", "deliver", format!("{me}-publishes"), format!("{me}-alive")],
+            "subjects": [me],
+        }));
+    }
+    serde_json::json!({
+        "enabled": true,
+        "default_permission": "deny",
+        "rules": rules,
+        "subjects": subjects,
+        "policies": policies,
+    })
+}
+
 /// A zenoh JSON5 configuration (JSON is JSON5) with one identity's mutual TLS, on
-/// QUIC links only (see `ZenohOptions::tls` for why not `tls/`).
-fn zenoh_config(files: &ZenohTls) -> Result<String> {
+/// QUIC links only (see `ZenohOptions::tls` for why not `tls/`), and the fleet's
+/// access control for the coordinator's router.
+fn zenoh_config(files: &ZenohTls, acl: Option<serde_json::Value>) -> Result<String> {
     let path = |p: &Path| p.display().to_string();
-    let config = serde_json::json!({
+    let mut config = serde_json::json!({
         "transport": { "link": {
             "protocols": ["quic"],
             "tls": {
@@ -160,7 +239,16 @@ fn zenoh_config(files: &ZenohTls) -> Result<String> {
             },
         }},
     });
+    if let Some(acl) = acl {
+        config["access_control"] = acl;
+    }
     Ok(serde_json::to_string_pretty(&config)?)
+}
+
+/// The zenoh configuration file `keys init` wrote for `identity`, if any.
+pub fn zenoh_config_file(dir: &Path, identity: &str) -> Option<PathBuf> {
+    let p = dir.join("zenoh").join(format!("{identity}.json5"));
+    p.is_file().then_some(p)
 }
 
 /// The TLS files of `identity` in the keys folder `dir`, after checking the folder

@@ -85,6 +85,8 @@ fn only_the_fleets_certificates_connect() {
         "inf",
         "--report",
         "report.json",
+        "--log",
+        "fleet.mcap",
         "--wait",
         "120",
     ]);
@@ -170,4 +172,79 @@ fn keys_refuse_a_plain_endpoint_and_another_fleet() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(err.contains("are for fleet \"fleet-a\""), "{err}");
+}
+
+/// A session with one identity of the keys in `dir`, a client of `endpoint`.
+fn session(
+    dir: &Path,
+    identity: &str,
+    endpoint: &str,
+) -> std::sync::Arc<dyn protocol::transport::Transport> {
+    use protocol::transport::zenoh::{ZenohOptions, ZenohTls};
+    let keys = dir.join("keys").canonicalize().expect("the keys folder");
+    let mut o = ZenohOptions::client().connect(endpoint);
+    o.tls = Some(ZenohTls {
+        root_ca: keys.join("ca.crt"),
+        certificate: keys.join(format!("{identity}.crt")),
+        private_key: keys.join(format!("{identity}.key")),
+    });
+    o.connect_timeout_ms = Some(10_000);
+    protocol::transport::open(&protocol::transport::TransportConfig::Zenoh(o))
+        .unwrap_or_else(|e| panic!("{identity} connects: {e}"))
+}
+
+/// The coordinator's router enforces the fleet's access control by certificate:
+/// uav-1 may publish its own telemetry but not uav-0's, nor a plan; an observer
+/// sees only what was allowed.
+#[test]
+fn a_uav_identity_cannot_publish_another_uavs_topics() {
+    use protocol::topic::{self, FleetId};
+    let dir = scratch("secure-acl");
+    let fleet_name = "secure-acl";
+    keys_init(dir.path(), fleet_name, "keys");
+    let endpoint = format!("quic/127.0.0.1:{}", free_port());
+    let f = OrchardFleet {
+        dir: dir.path(),
+        fleet: fleet_name,
+        endpoint: &endpoint,
+    };
+    // No agents: the coordinator routes and waits for hellos meanwhile.
+    let mut coordinator = f.coordinator(&["--keys", "keys", "--wait", "60"]);
+    let fleet = FleetId::new(fleet_name).expect("fleet id");
+    let observer = session(dir.path(), "observer", &endpoint);
+    let seen = observer
+        .subscribe(&topic::all(&fleet))
+        .expect("the observer may read");
+    let rogue = session(dir.path(), "uav-1", &endpoint);
+    std::thread::sleep(Duration::from_millis(500));
+    let own = topic::telemetry(&fleet, 1);
+    let forged = [topic::telemetry(&fleet, 0), topic::plan(&fleet, 1)];
+    // Until the allowed one arrives (declarations take a moment to propagate),
+    // then once more; everything forged is sent each round too.
+    let mut got = Vec::new();
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    while got.iter().filter(|t: &&String| **t == own.as_str()).count() < 2 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "nothing arrived: {got:?}"
+        );
+        for t in &forged {
+            rogue.publish(t, b"forged").expect("the rogue publishes");
+        }
+        rogue.publish(&own, b"own").expect("uav-1 publishes");
+        while let Some(d) = seen
+            .recv_timeout(Duration::from_millis(200))
+            .expect("subscription open")
+        {
+            got.push(d.topic.clone());
+        }
+    }
+    let _ = coordinator.kill();
+    let _ = coordinator.wait();
+    for t in &forged {
+        assert!(
+            !got.iter().any(|g| g == t.as_str()),
+            "{t} got through: {got:?}"
+        );
+    }
 }
