@@ -347,11 +347,27 @@ fn replan(args: &ReplanBenchArgs) -> Result<ExitCode> {
 // ---------------------------------------------------------------------------------
 
 fn bus(args: &BusBenchArgs) -> Result<ExitCode> {
-    let config = if args.quick {
+    let mut config = if args.quick {
         protocol::bench::BusBenchConfig::quick()
     } else {
         protocol::bench::BusBenchConfig::default()
     };
+    // Fresh keys for the mutual-TLS rows, beside plain zenoh.
+    let keys = tempfile::tempdir().context("a folder for the bench's keys")?;
+    crate::keys::init("bench", 1, &["127.0.0.1".into()], keys.path())?;
+    config.identities = Some(protocol::bench::BenchIdentities {
+        router: crate::keys::load(keys.path(), "bench", crate::keys::COORDINATOR)?,
+        peer: crate::keys::load(keys.path(), "bench", &crate::keys::uav(0))?,
+    });
+    if let Some(i) = config
+        .backends
+        .iter()
+        .position(|b| *b == protocol::bench::BenchBackend::Zenoh)
+    {
+        config
+            .backends
+            .insert(i + 1, protocol::bench::BenchBackend::ZenohQuicMtls);
+    }
     let report = protocol::bench::run_bus_bench(&config).context("the bus bench failed")?;
     emit(
         &args.output,

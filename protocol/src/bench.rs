@@ -39,6 +39,10 @@ pub enum BenchBackend {
     /// throughput of small messages, more latency.
     #[cfg(feature = "zenoh")]
     ZenohBatched,
+    /// [`BenchBackend::Zenoh`] over QUIC with mutual TLS (what `--keys` flies), each
+    /// session with its identity from [`BusBenchConfig::identities`].
+    #[cfg(feature = "zenoh")]
+    ZenohQuicMtls,
     /// Two iceoryx2 nodes in shared memory.
     #[cfg(feature = "iceoryx2")]
     Iceoryx2,
@@ -68,13 +72,21 @@ impl BenchBackend {
             BenchBackend::Zenoh => "zenoh",
             #[cfg(feature = "zenoh")]
             BenchBackend::ZenohBatched => "zenoh-batch",
+            #[cfg(feature = "zenoh")]
+            BenchBackend::ZenohQuicMtls => "zenoh-quic-mtls",
             #[cfg(feature = "iceoryx2")]
             BenchBackend::Iceoryx2 => "iceoryx2",
         }
     }
 
-    /// Two connected transports of this backend (`tag` isolates iceoryx2 files).
-    pub fn pair(self, tag: &str) -> Result<(Arc<dyn Transport>, Arc<dyn Transport>)> {
+    /// Two connected transports of this backend (`tag` isolates iceoryx2 files;
+    /// `identities` are the two sessions' TLS files, needed by
+    /// [`BenchBackend::ZenohQuicMtls`]).
+    pub fn pair(
+        self,
+        tag: &str,
+        identities: Option<&BenchIdentities>,
+    ) -> Result<(Arc<dyn Transport>, Arc<dyn Transport>)> {
         match self {
             #[cfg(feature = "inproc")]
             BenchBackend::InProcess => {
@@ -92,6 +104,24 @@ impl BenchBackend {
                 router.express = express;
                 let mut peer = ZenohOptions::peer().connect(endpoint);
                 peer.express = express;
+                let a = ZenohTransport::open(&router)?;
+                let b = ZenohTransport::open(&peer)?;
+                Ok((Arc::new(a), Arc::new(b)))
+            }
+            #[cfg(feature = "zenoh")]
+            BenchBackend::ZenohQuicMtls => {
+                use crate::transport::zenoh::{
+                    ZenohOptions, ZenohTransport, free_loopback_endpoint,
+                };
+                let ids = identities.ok_or_else(|| crate::error::Error::Bench {
+                    name: "bus".into(),
+                    detail: "zenoh-quic-mtls needs two TLS identities".into(),
+                })?;
+                let endpoint = free_loopback_endpoint()?.replacen("tcp/", "quic/", 1);
+                let mut router = ZenohOptions::router().listen(endpoint.clone());
+                router.tls = Some(ids.router.clone());
+                let mut peer = ZenohOptions::peer().connect(endpoint);
+                peer.tls = Some(ids.peer.clone());
                 let a = ZenohTransport::open(&router)?;
                 let b = ZenohTransport::open(&peer)?;
                 Ok((Arc::new(a), Arc::new(b)))
@@ -181,7 +211,24 @@ pub struct BusBenchConfig {
     pub throughput_bytes: usize,
     /// Telemetry messages per recorder run.
     pub recorder_messages: usize,
+    /// TLS identities for [`BenchBackend::ZenohQuicMtls`].
+    pub identities: Option<BenchIdentities>,
 }
+
+/// The two sessions' fleet identities of a mutual-TLS bench.
+#[cfg(feature = "zenoh")]
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BenchIdentities {
+    /// The router's (listening) identity.
+    pub router: crate::transport::zenoh::ZenohTls,
+    /// The peer's (connecting) identity.
+    pub peer: crate::transport::zenoh::ZenohTls,
+}
+
+/// Without zenoh there is no mutual-TLS bench.
+#[cfg(not(feature = "zenoh"))]
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BenchIdentities;
 
 impl Default for BusBenchConfig {
     fn default() -> Self {
@@ -192,6 +239,7 @@ impl Default for BusBenchConfig {
             throughput_sizes: vec![64, 64 * 1024],
             throughput_bytes: 64 << 20,
             recorder_messages: 50_000,
+            identities: None,
         }
     }
 }
@@ -232,12 +280,12 @@ impl BenchReport {
         let mut s = String::new();
         s.push_str("bus round-trip latency (ping-pong, two transports on two threads)\n");
         s.push_str(&format!(
-            "{:<12} {:>10} {:>8} {:>11} {:>10} {:>10} {:>10}\n",
+            "{:<16} {:>10} {:>8} {:>11} {:>10} {:>10} {:>10}\n",
             "backend", "payload", "samples", "median_us", "p99_us", "min_us", "max_us"
         ));
         for l in &self.latency {
             s.push_str(&format!(
-                "{:<12} {:>10} {:>8} {:>11.1} {:>10.1} {:>10.1} {:>10.1}\n",
+                "{:<16} {:>10} {:>8} {:>11.1} {:>10.1} {:>10.1} {:>10.1}\n",
                 l.backend,
                 human_bytes(l.payload_bytes),
                 l.samples,
@@ -530,20 +578,20 @@ pub fn run_bus_bench(config: &BusBenchConfig) -> Result<BenchReport> {
                 if cfg!(debug_assertions) { "debug" } else { "release" },
                 std::thread::available_parallelism().map_or(0, |n| n.get())
             ),
-            "zenoh: router + peer over tcp/127.0.0.1, express, CongestionControl::Block; \
+            "zenoh: router + peer over tcp/127.0.0.1 (zenoh-quic-mtls: quic/127.0.0.1, mutual TLS, one stream), express, CongestionControl::Block; \
              iceoryx2: two nodes, ipc_threadsafe, event-driven wake-up through the subscription thread"
                 .into(),
         ],
     };
     for (i, &backend) in config.backends.iter().enumerate() {
         for &size in &config.latency_sizes {
-            let (a, b) = backend.pair(&format!("l{i}{size}"))?;
+            let (a, b) = backend.pair(&format!("l{i}{size}"), config.identities.as_ref())?;
             report
                 .latency
                 .push(latency(backend.name(), a, b, size, config.round_trips)?);
         }
         for &size in &config.throughput_sizes {
-            let (a, b) = backend.pair(&format!("t{i}{size}"))?;
+            let (a, b) = backend.pair(&format!("t{i}{size}"), config.identities.as_ref())?;
             let messages = (config.throughput_bytes / size.max(1)).clamp(1000, 1_000_000) as u64;
             report
                 .throughput
@@ -582,6 +630,7 @@ mod tests {
             throughput_sizes: vec![64],
             throughput_bytes: 64 * 1000,
             recorder_messages: 200,
+            identities: None,
         };
         let report = run_bus_bench(&config).expect("bench runs");
         assert_eq!(report.latency.len(), 1);
