@@ -18,7 +18,7 @@ use crate::point_to_point::{
 use crate::swath::Swath;
 use crate::turn::TurnLimit;
 use field_model::energy::EnergyModel;
-use field_model::morphology::{RefineParams, refine};
+use field_model::morphology::{RefineParams, Refinement, refine};
 use field_model::{Cell, Grid, Point};
 use serde::{Deserialize, Serialize};
 
@@ -103,6 +103,13 @@ impl FleetPlanInput {
     /// G' of this input.
     pub fn refined(&self) -> Result<Grid, PlanError> {
         Ok(refine(&self.grid, &self.refine)?)
+    }
+
+    /// G' of this input with the stages that made it, for callers that keep G' up to
+    /// date as `grid` changes ([`Refinement::update`]: the same G' as
+    /// [`FleetPlanInput::refined`], recomputed only where a change reaches).
+    pub fn refinement(&self) -> Result<Refinement, PlanError> {
+        Ok(Refinement::new(&self.grid, &self.refine)?)
     }
 
     /// Start cells on `gp`, or [`PlanError::StartBlocked`] for a start outside the grid.

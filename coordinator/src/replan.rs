@@ -70,6 +70,20 @@ pub fn replan_remainder(
     already_covered: &[Cell],
 ) -> Result<Option<UavPlan>, PlanError> {
     let gp = input.refined()?;
+    replan_remainder_on(input, &gp, previous, uav, position, already_covered)
+}
+
+/// [`replan_remainder`] on a G' the caller holds: `gp` must equal `input.refined()`
+/// (e.g. a [`field_model::morphology::Refinement`] kept up to date with `input.grid`),
+/// or the plan is made on the wrong map.
+pub fn replan_remainder_on(
+    input: &FleetPlanInput,
+    gp: &Grid,
+    previous: &FleetPlan,
+    uav: usize,
+    position: Point,
+    already_covered: &[Cell],
+) -> Result<Option<UavPlan>, PlanError> {
     let Some(pc) = gp.cell_at(position).filter(|c| gp.is_free(*c)) else {
         return Err(PlanError::StartBlocked {
             uav,
@@ -84,7 +98,7 @@ pub fn replan_remainder(
             done[gp.index(*c)] = true;
         }
     }
-    let reach = geodesic_distances(&gp, &DistanceCost, &[pc]);
+    let reach = geodesic_distances(gp, &DistanceCost, &[pc]);
     let cells: Vec<Cell> = previous
         .partition
         .region_cells(uav)
@@ -96,7 +110,7 @@ pub fn replan_remainder(
     }
     let region = RegionMask::from_cells(&cells);
     let plan = decompose(
-        &gp,
+        gp,
         &region,
         input.coverage.swath_width_m,
         &input.coverage.candidate_angles,
@@ -107,7 +121,7 @@ pub fn replan_remainder(
         PlanChromosome::Waypoints(_) => None,
     });
     let setup = CoverageSetup {
-        gp: &gp,
+        gp,
         region: &region,
         start: position,
         energy: &input.energy,
@@ -127,7 +141,7 @@ pub fn replan_remainder(
     ) else {
         return Ok(None);
     };
-    let covered = covered_cells(&gp, &region, &c.route.points, input.coverage.swath_width_m);
+    let covered = covered_cells(gp, &region, &c.route.points, input.coverage.swath_width_m);
     Ok(Some(UavPlan {
         uav,
         critical_nodes: c.route.critical_nodes.clone(),

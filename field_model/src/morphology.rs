@@ -21,6 +21,9 @@
 //! - [`close`]: dilate then erode: seals gaps between obstacles narrower than about the
 //!   disc's diameter; never removes an obstacle.
 //!
+//! - [`Refinement`]: G' kept up to date as G changes, recomputed only in the window a
+//!   change reaches, equal to a full [`refine`] bit for bit.
+//!
 //! All four run in linear time by thresholding the exact distance transform
 //! ([`crate::distance`]): dilation is the set of cells whose centre is within the radius
 //! of an obstacle centre, erosion the complement of the dilation of the free set.
@@ -42,6 +45,10 @@
 //! assert_eq!((report.specks_removed, report.gaps_sealed, report.gap_cells.len()), (1, 1, 3));
 //! assert!(!g2.is_free(Cell::new(1, 1)), "block corners kept");
 //! ```
+
+pub mod incremental;
+
+pub use incremental::{Refinement, RefinementUpdate};
 
 use crate::distance::{radius_sq_cells, within_sq_distance};
 use crate::error::FieldError;

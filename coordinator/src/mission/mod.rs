@@ -31,8 +31,9 @@ pub use report::{MissionReport, RunFigures, UavReport};
 
 use crate::error::PlanError;
 use crate::fleet::{FleetPlan, FleetPlanInput, MissionKind, plan_fleet};
-use crate::replan::{FieldChange, affected_uavs, replan_remainder};
+use crate::replan::{FieldChange, affected_uavs, replan_remainder_on};
 use field_model::dynamic::DynamicField;
+use field_model::morphology::Refinement;
 use field_model::{Cell, Grid, Point};
 use protocol::msg::{
     AgentHello, Barrier, Body, Clock, Envelope, FieldUpdate, FlightState, MessageRef, MissionPhase,
@@ -287,8 +288,8 @@ pub struct Mission {
     known_events: DynamicField,
     /// The planning input; its grid is the known field G.
     input: FleetPlanInput,
-    /// G' (the refined map) of `input.grid`.
-    gp: Grid,
+    /// G' (the refined map) of `input.grid`, updated where the field changes.
+    refinement: Refinement,
     field_version: u64,
     plan: Option<FleetPlan>,
     planning_s: f64,
@@ -335,7 +336,7 @@ impl Mission {
         known_events.equipment.clear();
         known_events.invalidate();
         let input = FleetPlanInput::from_scenario(&scenario)?;
-        let gp = input.refined()?;
+        let refinement = input.refinement()?;
         let cells = input.grid.len();
         let free_at_start = (0..cells).map(|i| input.grid.is_free_index(i)).collect();
         let collision_distance_m =
@@ -350,7 +351,7 @@ impl Mission {
             joined: BTreeSet::new(),
             known_events,
             input,
-            gp,
+            refinement,
             field_version: 0,
             plan: None,
             planning_s: 0.0,
@@ -836,7 +837,9 @@ impl Mission {
                 merged,
             }),
         )?;
-        self.gp = self.input.refined()?;
+        self.refinement
+            .update(&self.input.grid)
+            .map_err(PlanError::from)?;
         if !self.point_to_point() {
             let fc: Vec<FieldChange> = list
                 .iter()
@@ -896,7 +899,13 @@ impl Mission {
             .filter_map(|a| Some((a.uav, a.position()?)))
             .collect();
         let plan = self.plan.as_mut().expect("a ticking mission has a plan");
-        credit::reassign(plan, &self.gp, &receivers, &lost, &self.covered)
+        credit::reassign(
+            plan,
+            self.refinement.grid(),
+            &receivers,
+            &lost,
+            &self.covered,
+        )
     }
 
     /// Agents done with their route while cells of their region remain: clean up.
@@ -911,7 +920,7 @@ impl Mission {
                 && a.done_ticks as f64 * self.step_s >= CLEANUP_AFTER_DONE_S
                 && !a.cleanup_tried.contains(&a.plan_version)
                 && a.cleanups < MAX_CLEANUPS
-                && credit::region_uncovered(plan, &self.gp, a.uav, &self.covered) > 0
+                && credit::region_uncovered(plan, self.refinement.grid(), a.uav, &self.covered) > 0
             {
                 a.cleanup_tried.insert(a.plan_version);
                 a.cleanups += 1;
@@ -940,10 +949,11 @@ impl Mission {
             .map(|(i, _)| self.input.grid.cell(i))
             .collect();
         let (input, plan, call_id) = (&self.input, self.plan(), self.calls);
+        let gp = self.refinement.grid();
         // The record's encoding runs with the replan: both only hold up the next tick.
         let replanned = host.run_background("ega-replan", || {
             let t_call = host.wall_s();
-            let result = replan_remainder(input, plan, id as usize, position, &done_cells);
+            let result = replan_remainder_on(input, gp, plan, id as usize, position, &done_cells);
             let duration_s = host.wall_s() - t_call;
             result.map(|new_plan| {
                 let call = RemainderCall {
@@ -1001,7 +1011,7 @@ impl Mission {
     /// Cells to cover (region cells still free in G') and how many are covered.
     fn coverage_counts(&self) -> (u64, u64) {
         match &self.plan {
-            Some(plan) => credit::coverage_of(plan, &self.gp, &self.covered),
+            Some(plan) => credit::coverage_of(plan, self.refinement.grid(), &self.covered),
             None => (0, 0),
         }
     }
@@ -1009,7 +1019,14 @@ impl Mission {
     fn coverage_message(&self) -> protocol::msg::Coverage {
         let (to_cover, done) = self.coverage_counts();
         let uavs: Vec<UavId> = self.agents.keys().copied().collect();
-        credit::coverage_message(self.plan(), &self.gp, &self.covered, &uavs, to_cover, done)
+        credit::coverage_message(
+            self.plan(),
+            self.refinement.grid(),
+            &self.covered,
+            &uavs,
+            to_cover,
+            done,
+        )
     }
 
     /// `Some(failure)` when the mission is over after this tick: every cell covered,

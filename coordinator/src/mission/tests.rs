@@ -166,7 +166,7 @@ fn region_cells(m: &Mission, uav: UavId) -> Vec<Cell> {
         .partition
         .region_cells(uav as usize)
         .into_iter()
-        .filter(|c| m.gp.is_free(*c))
+        .filter(|c| m.refinement.grid().is_free(*c))
         .collect()
 }
 
