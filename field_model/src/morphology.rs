@@ -52,7 +52,7 @@ pub use incremental::{Refinement, RefinementUpdate};
 
 use crate::distance::{radius_sq_cells, within_sq_distance};
 use crate::error::FieldError;
-use crate::grid::{Cell, FREE, Grid, Layer, MOVES_8, OBSTACLE};
+use crate::grid::{Cell, FREE, Grid, MOVES_8, OBSTACLE};
 use serde::{Deserialize, Serialize};
 
 /// A disc structuring element given in metres, discretised on a grid's cells: the
@@ -481,32 +481,39 @@ pub fn refine(grid: &Grid, params: &RefineParams) -> Result<Grid, FieldError> {
     refine_with_report(grid, params).map(|(g, _)| g)
 }
 
-/// [`refine`], with a report of what each stage changed.
-pub fn refine_with_report(
+/// The obstacle masks of each stage of [`refine`], row-major.
+pub(crate) struct RefineStages {
+    /// G's obstacles.
+    pub(crate) original: Vec<bool>,
+    /// The opening's seed: obstacle cells a speck disc fits in, and no-fly cells.
+    pub(crate) seed: Vec<bool>,
+    /// After the opening by reconstruction, with every no-fly cell an obstacle.
+    pub(crate) opened: Vec<bool>,
+    /// After the closing.
+    pub(crate) closed: Vec<bool>,
+    /// After the dilation by the safety margin: G''s obstacles.
+    pub(crate) refined: Vec<bool>,
+}
+
+/// Every stage of [`refine`] on `grid`: written once for the full refine and for
+/// [`Refinement`], which keeps them to update them where the field changes.
+pub(crate) fn refine_stages(
     grid: &Grid,
     params: &RefineParams,
-) -> Result<(Grid, RefineReport), FieldError> {
+) -> Result<RefineStages, FieldError> {
     params.validate()?;
     let s = grid.cell_size();
     let (w, h) = (grid.width() as usize, grid.height() as usize);
-    let no_fly = |i: usize| match &grid.layers.no_fly {
-        Layer::Uniform(v) => *v,
-        Layer::Dense(v) => v.get(i).copied().unwrap_or(false),
-    };
+    let no_fly = |i: usize| grid.layers.no_fly.get(i);
     let original = obstacle_mask(grid);
-
     // Specks: clusters holding no disc and no no-fly cell.
     let mut seed = open_mask(w, h, &original, radius_sq_cells(params.speck_radius_m, s));
     for (i, o) in seed.iter_mut().enumerate() {
         *o |= no_fly(i);
     }
     let mut opened = reconstruct(w, h, &original, &seed);
-    let mut no_fly_added = 0;
     for (i, o) in opened.iter_mut().enumerate() {
-        if no_fly(i) {
-            no_fly_added += usize::from(!original[i]);
-            *o = true;
-        }
+        *o |= no_fly(i);
     }
     let closed = close_mask(
         w,
@@ -516,6 +523,30 @@ pub fn refine_with_report(
         params.gap_radius_m,
     )?;
     let refined = dilate_mask(w, h, &closed, radius_sq_cells(params.safety_margin_m, s));
+    Ok(RefineStages {
+        original,
+        seed,
+        opened,
+        closed,
+        refined,
+    })
+}
+
+/// [`refine`], with a report of what each stage changed.
+pub fn refine_with_report(
+    grid: &Grid,
+    params: &RefineParams,
+) -> Result<(Grid, RefineReport), FieldError> {
+    let RefineStages {
+        original,
+        opened,
+        closed,
+        refined,
+        ..
+    } = refine_stages(grid, params)?;
+    let no_fly_added = (0..original.len())
+        .filter(|&i| grid.layers.no_fly.get(i) && !original[i])
+        .count();
 
     let speck_mask: Vec<bool> = original
         .iter()
@@ -536,7 +567,7 @@ pub fn refine_with_report(
             .zip(&refined)
             .filter(|&(&a, &b)| !a && b)
             .count(),
-        centre_clearance_m: params.guaranteed_centre_clearance_m(s),
+        centre_clearance_m: params.guaranteed_centre_clearance_m(grid.cell_size()),
     };
     Ok((with_mask(grid, &refined), report))
 }

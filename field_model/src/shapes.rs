@@ -162,7 +162,7 @@ impl Shape {
                     // running along its boundary.
                     segment_box_distance(a, b, lo, hi) == 0.0 && {
                         let m = Point::new((a.x + b.x) / 2.0, (a.y + b.y) / 2.0);
-                        let clipped_inside = clip_segment_inside(a, b, lo, hi);
+                        let clipped_inside = segment_crosses_open_box(a, b, lo, hi);
                         clipped_inside || strictly_inside(&m)
                     }
                 })
@@ -193,8 +193,9 @@ impl Shape {
     }
 }
 
-/// Whether the segment passes through the open box's interior.
-fn clip_segment_inside(a: Point, b: Point, lo: Point, hi: Point) -> bool {
+/// Whether segment `ab` passes through the interior of the box `lo..hi` (touching its
+/// edge or a corner is not enough).
+pub fn segment_crosses_open_box(a: Point, b: Point, lo: Point, hi: Point) -> bool {
     // Liang-Barsky clip against the closed box, then test the clipped midpoint.
     let d = b - a;
     let mut t0: f64 = 0.0;

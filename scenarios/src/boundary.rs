@@ -8,7 +8,7 @@
 //! boundary drawn along a cell edge (a surveyed rectangle, which the projection bends
 //! by millimetres) does not cost the row of cells beside it.
 
-use field_model::shapes::point_in_polygon;
+use field_model::shapes::{point_in_polygon, segment_crosses_open_box};
 use field_model::{Cell, Grid, Point};
 
 /// How far, as a share of the cell edge, the outside of the boundary may reach into
@@ -32,7 +32,7 @@ pub(crate) fn is_outside(grid: &Grid, boundary: &[Point], c: Cell) -> bool {
     let centre = Point::new((lo.x + hi.x) / 2.0, (lo.y + hi.y) / 2.0);
     let n = boundary.len();
     !point_in_polygon(centre, boundary)
-        || (0..n).any(|i| crosses_open_box(boundary[i], boundary[(i + 1) % n], lo, hi))
+        || (0..n).any(|i| segment_crosses_open_box(boundary[i], boundary[(i + 1) % n], lo, hi))
 }
 
 /// The cells outside the boundary polygon, row-major: those whose centre lies outside
@@ -76,7 +76,7 @@ pub(crate) fn outside_cells(grid: &Grid, boundary: &[Point]) -> Vec<Cell> {
                 let k = (j * w + col) as usize;
                 if inside[k] {
                     let (lo, hi) = shrunk_square(grid, grid.cell(k));
-                    if crosses_open_box(a, b, lo, hi) {
+                    if segment_crosses_open_box(a, b, lo, hi) {
                         inside[k] = false;
                     }
                 }
@@ -101,38 +101,6 @@ fn x_range_in_band(a: Point, b: Point, y0: f64, y1: f64) -> Option<(f64, f64)> {
     let x_at = |y: f64| a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y);
     let (xa, xb) = (x_at(y0.max(ylo)), x_at(y1.min(yhi)));
     Some((xa.min(xb), xa.max(xb)))
-}
-
-/// Whether segment `ab` has a point strictly inside the box `lo..hi`: clipped to the
-/// closed box (Liang-Barsky), its middle is strictly inside exactly when any point
-/// is, since the box is convex.
-fn crosses_open_box(a: Point, b: Point, lo: Point, hi: Point) -> bool {
-    let d = b - a;
-    let (mut t0, mut t1) = (0.0_f64, 1.0_f64);
-    for (p, q) in [
-        (-d.x, a.x - lo.x),
-        (d.x, hi.x - a.x),
-        (-d.y, a.y - lo.y),
-        (d.y, hi.y - a.y),
-    ] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return false;
-            }
-        } else {
-            let r = q / p;
-            if p < 0.0 {
-                t0 = t0.max(r);
-            } else {
-                t1 = t1.min(r);
-            }
-        }
-    }
-    if t0 > t1 {
-        return false;
-    }
-    let m = a + d * ((t0 + t1) / 2.0);
-    m.x > lo.x && m.x < hi.x && m.y > lo.y && m.y < hi.y
 }
 
 #[cfg(test)]

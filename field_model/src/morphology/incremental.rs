@@ -23,7 +23,7 @@
 //! cell size or no-fly layer changed, [`Refinement::update`] runs the full `refine`.
 
 use super::{
-    RefineParams, close_mask, dilate_mask, obstacle_mask, open_mask, reconstruct, with_mask,
+    RefineParams, RefineStages, close_mask, dilate_mask, open_mask, refine_stages, with_mask,
 };
 use crate::distance::radius_sq_cells;
 use crate::error::FieldError;
@@ -149,28 +149,13 @@ impl Refinement {
     /// for later updates. Fails where `refine` fails (invalid radii, a closing frame too
     /// large for the grid).
     pub fn new(grid: &Grid, params: &RefineParams) -> Result<Self, FieldError> {
-        params.validate()?;
-        let (w, h) = (grid.width() as usize, grid.height() as usize);
-        let s = grid.cell_size();
-        let no_fly = |i: usize| grid.layers.no_fly.get(i);
-        let original = obstacle_mask(grid);
-        // The stages of `refine_with_report`, in the same order, kept.
-        let mut seed = open_mask(w, h, &original, radius_sq_cells(params.speck_radius_m, s));
-        for (i, o) in seed.iter_mut().enumerate() {
-            *o |= no_fly(i);
-        }
-        let mut opened = reconstruct(w, h, &original, &seed);
-        for (i, o) in opened.iter_mut().enumerate() {
-            *o |= no_fly(i);
-        }
-        let closed = close_mask(
-            w,
-            h,
-            &opened,
-            radius_sq_cells(params.gap_radius_m, s),
-            params.gap_radius_m,
-        )?;
-        let refined = dilate_mask(w, h, &closed, radius_sq_cells(params.safety_margin_m, s));
+        let RefineStages {
+            seed,
+            opened,
+            closed,
+            refined,
+            ..
+        } = refine_stages(grid, params)?;
         Ok(Self {
             params: *params,
             full_share: FULL_REFINE_SHARE,
