@@ -177,6 +177,16 @@ struct Counts {
     interest: usize,
 }
 
+impl Counts {
+    /// The features in words, for the scenario's description and the summary.
+    fn describe(&self, boundary_name: &str) -> String {
+        format!(
+            "boundary '{boundary_name}'; obstacles {} (of them {} the boundary's holes), hidden {}, no-fly zones {}, interest zones {}",
+            self.obstacles, self.holes, self.hidden, self.no_fly, self.interest
+        )
+    }
+}
+
 /// The scenario for `field`: its entries and what they count.
 fn scenario_file(field: &GeoField, name: &str, args: &ImportArgs) -> (ScenarioFile, Counts) {
     let cell = args.cell_size_m;
@@ -251,14 +261,9 @@ fn scenario_file(field: &GeoField, name: &str, args: &ImportArgs) -> (ScenarioFi
         }
     }
     file.description = format!(
-        "Imported from {}: boundary '{}'; obstacles {} (of them {} the boundary's holes), hidden {}, no-fly zones {}, interest zones {}.",
+        "Imported from {}: {}.",
         file_name(field),
-        field.boundary_name,
-        counts.obstacles,
-        counts.holes,
-        counts.hidden,
-        counts.no_fly,
-        counts.interest
+        counts.describe(&field.boundary_name)
     );
     (file, counts)
 }
@@ -422,15 +427,7 @@ pub fn run(args: &ImportArgs) -> Result<ExitCode> {
         summary.known_free_area_m2,
         summary.known_free_cells
     );
-    println!(
-        "features    boundary '{}'; obstacles {} (of them {} the boundary's holes), hidden {}, no-fly zones {}, interest zones {}",
-        field.boundary_name,
-        counts.obstacles,
-        counts.holes,
-        counts.hidden,
-        counts.no_fly,
-        counts.interest
-    );
+    println!("features    {}", counts.describe(&field.boundary_name));
     println!("frame       {frame}");
     println!(
         "fleet       {} UAV{}, swath {} m, starts {}",

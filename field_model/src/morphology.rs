@@ -240,13 +240,7 @@ fn reconstruct(w: usize, h: usize, obstacle: &[bool], seed: &[bool]) -> Vec<bool
         out[i] = true;
         stack.push(i);
         while let Some(j) = stack.pop() {
-            let (x, y) = ((j % w) as i64, (j / w) as i64);
-            for (dx, dy) in MOVES_8 {
-                let (nx, ny) = (x + dx as i64, y + dy as i64);
-                if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                    continue;
-                }
-                let k = ny as usize * w + nx as usize;
+            for k in neighbours_8(w, h, j) {
                 if obstacle[k] && !out[k] {
                     out[k] = true;
                     stack.push(k);
@@ -479,6 +473,17 @@ pub struct RefineReport {
 /// should add that slack to the margin. Obstacles of G cleared as specks are not in K.
 pub fn refine(grid: &Grid, params: &RefineParams) -> Result<Grid, FieldError> {
     refine_with_report(grid, params).map(|(g, _)| g)
+}
+
+/// The row-major indices of the (up to eight) neighbours of index `j` in a `w x h`
+/// grid.
+pub(crate) fn neighbours_8(w: usize, h: usize, j: usize) -> impl Iterator<Item = usize> {
+    let (x, y) = ((j % w) as i64, (j / w) as i64);
+    MOVES_8.into_iter().filter_map(move |(dx, dy)| {
+        let (nx, ny) = (x + dx as i64, y + dy as i64);
+        (nx >= 0 && ny >= 0 && nx < w as i64 && ny < h as i64)
+            .then(|| ny as usize * w + nx as usize)
+    })
 }
 
 /// The obstacle masks of each stage of [`refine`], row-major.

@@ -33,19 +33,13 @@ except ImportError:  # pragma: no cover - environment problem, say what to insta
 
 # The foxglove crate's server speaks `foxglove.sdk.v1` (inline schemas), the
 # successor of `foxglove.websocket.v1`; the Foxglove app speaks both.
+# Same folder: Foxglove's published schemas, read as check_foxglove.py reads them.
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from check_foxglove import load_schemas  # noqa: E402
+
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 WANTED = {"/foxglove/uav_poses", "/foxglove/field", "/foxglove/routes"}
 MESSAGE_DATA = 0x01
-
-
-def load_schemas(directory):
-    schemas = {}
-    for name in os.listdir(directory):
-        if name.endswith(".json"):
-            with open(os.path.join(directory, name)) as f:
-                s = json.load(f)
-            schemas[s["title"]] = s
-    return schemas
 
 
 async def connect(url, timeout):

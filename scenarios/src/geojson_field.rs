@@ -246,14 +246,7 @@ fn parse(text: &str, path: &Path) -> Result<GeoField, Fault> {
     let b_rings = boundary_rings(&b_at, b_feature)?;
 
     let reference = centre_of(&b_at, &b_rings[0])?;
-    let project = |ring: &Ring| -> Vec<Point> {
-        ring.iter()
-            .map(|&(lon, lat)| {
-                let (e, n) = reference.project(lon, lat);
-                Point::new(e, n)
-            })
-            .collect()
-    };
+    let project = |ring: &Ring| projected(&reference, ring);
 
     // Shapes in projected metres (east, north of the centre), frame shift later.
     let outer = project(&b_rings[0]);
@@ -619,20 +612,23 @@ fn check_polygon(at: &At, ring: usize, points: &[Point]) -> Result<(), Fault> {
 
 /// A non-boundary feature's shapes in projected metres, each with its part number
 /// (1-based) when the feature is a MultiPolygon of several parts.
+/// A ring's points in projected metres (east, north of the projection centre).
+fn projected(reference: &GeoReference, ring: &Ring) -> Vec<Point> {
+    ring.iter()
+        .map(|&(lon, lat)| {
+            let (e, n) = reference.project(lon, lat);
+            Point::new(e, n)
+        })
+        .collect()
+}
+
 fn feature_shapes(
     at: &At,
     feature: &Feature,
     reference: &GeoReference,
 ) -> Result<Vec<(Option<usize>, Shape)>, Fault> {
     let radius = number_property(at, feature, "radius_m")?;
-    let project = |ring: &Ring| -> Vec<Point> {
-        ring.iter()
-            .map(|&(lon, lat)| {
-                let (e, n) = reference.project(lon, lat);
-                Point::new(e, n)
-            })
-            .collect()
-    };
+    let project = |ring: &Ring| projected(reference, ring);
     let polygon = |p: &[Vec<Position>]| -> Result<Shape, Fault> {
         let rings = polygon_rings(at, p, false)?;
         let points = project(&rings[0]);

@@ -23,11 +23,12 @@
 //! cell size or no-fly layer changed, [`Refinement::update`] runs the full `refine`.
 
 use super::{
-    RefineParams, RefineStages, close_mask, dilate_mask, open_mask, refine_stages, with_mask,
+    RefineParams, RefineStages, close_mask, dilate_mask, neighbours_8, open_mask, refine_stages,
+    with_mask,
 };
 use crate::distance::radius_sq_cells;
 use crate::error::FieldError;
-use crate::grid::{Cell, Grid, Layer, MOVES_8, OBSTACLE};
+use crate::grid::{Cell, Grid, Layer, OBSTACLE};
 
 /// Above this share of the grid's cells a window (or the clusters a change joins) is
 /// not worth the bookkeeping: [`Refinement::update`] refines the whole grid instead.
@@ -428,13 +429,7 @@ fn clusters_meeting(
             let mut k = 0;
             while let Some(&j) = cluster.get(k) {
                 k += 1;
-                let (cx, cy) = ((j % w) as i64, (j / w) as i64);
-                for (dx, dy) in MOVES_8 {
-                    let (nx, ny) = (cx + dx as i64, cy + dy as i64);
-                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
-                        continue;
-                    }
-                    let n = ny as usize * w + nx as usize;
+                for n in neighbours_8(w, h, j) {
                     if occupancy[n] == OBSTACLE && !seen[n] {
                         seen[n] = true;
                         cluster.push(n);
