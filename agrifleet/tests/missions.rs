@@ -100,6 +100,20 @@ fn assert_follows(what: &str, items: &[Item], nodes: &[(f64, f64)], geo: &GeoRef
     }
 }
 
+/// The points of the collection's first route.
+fn first_route(fc: &geojson::FeatureCollection) -> &[geojson::Position] {
+    let route = fc
+        .features
+        .iter()
+        .find(|f| f.property("kind").and_then(Value::as_str) == Some("route"))
+        .and_then(|f| f.geometry.as_ref())
+        .expect("a route");
+    match &route.value {
+        geojson::GeometryValue::LineString { coordinates } => coordinates,
+        other => panic!("a route is a LineString, not {}", other.type_name()),
+    }
+}
+
 #[test]
 fn qgc_and_waypoint_files_follow_the_routes_of_a_geojson_field() {
     let dir = tempfile::tempdir().expect("a temp dir");
@@ -226,15 +240,7 @@ fn qgc_and_waypoint_files_follow_the_routes_of_a_geojson_field() {
             (1, 1, 1)
         );
     }
-    let route = fc
-        .features
-        .iter()
-        .find(|f| f.property("kind").and_then(Value::as_str) == Some("route"))
-        .and_then(|f| f.geometry.as_ref())
-        .expect("a route");
-    let geojson::GeometryValue::LineString { coordinates } = &route.value else {
-        panic!("a route is a LineString");
-    };
+    let coordinates = first_route(&fc);
     let first = coordinates[0].as_slice();
     assert!(
         (5.6..5.7).contains(&first[0]) && (51.9..52.0).contains(&first[1]),
@@ -283,15 +289,7 @@ fn a_field_without_a_geo_reference_has_no_mission_files_and_says_so() {
         .expect("a frame")
         .to_string();
     assert!(frame.starts_with("local metres"), "{frame}");
-    let route = fc
-        .features
-        .iter()
-        .find(|f| f.property("kind").and_then(Value::as_str) == Some("route"))
-        .and_then(|f| f.geometry.as_ref())
-        .expect("a route");
-    let geojson::GeometryValue::LineString { coordinates } = &route.value else {
-        panic!("a route is a LineString");
-    };
+    let coordinates = first_route(&fc);
     // Field metres: inside the 60 m x 40 m field.
     assert!(coordinates.iter().all(
         |c| (0.0..=60.0).contains(&c.as_slice()[0]) && (0.0..=40.0).contains(&c.as_slice()[1])

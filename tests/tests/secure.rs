@@ -33,6 +33,17 @@ fn keys_init(dir: &Path, fleet: &str, out: &str) {
     }
 }
 
+/// The report in `dir` is the harness's mission for `scenario`, and every message
+/// published was logged: the keys changed nothing and lost nothing.
+fn assert_unchanged_and_whole(dir: &Path, scenario: &scenarios::Scenario) {
+    assert_same_mission_as_harness(&dir.join("report.json"), scenario);
+    let r = read_report(&dir.join("report.json"));
+    assert_eq!(
+        r.messages_published, r.messages_logged,
+        "every message crossed"
+    );
+}
+
 #[test]
 fn up_secure_flies_the_same_mission_as_the_plain_bus() {
     let dir = scratch("secure-up");
@@ -57,12 +68,7 @@ fn up_secure_flies_the_same_mission_as_the_plain_bus() {
     );
     assert!(dir.path().join("logs/keys/ca.crt").is_file());
     let scenario = scenarios::default_scenario().expect("the default scenario");
-    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
-    let r = read_report(&dir.path().join("report.json"));
-    assert_eq!(
-        r.messages_published, r.messages_logged,
-        "every message crossed"
-    );
+    assert_unchanged_and_whole(dir.path(), &scenario);
 }
 
 #[test]
@@ -122,12 +128,7 @@ fn only_the_fleets_certificates_connect() {
         .expect("shipped")
         .load()
         .expect("loads");
-    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
-    let r = read_report(&dir.path().join("report.json"));
-    assert_eq!(
-        r.messages_published, r.messages_logged,
-        "every message crossed"
-    );
+    assert_unchanged_and_whole(dir.path(), &scenario);
 }
 
 #[test]
