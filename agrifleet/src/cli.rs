@@ -132,9 +132,11 @@ pub struct BusArgs {
     /// iceoryx2 file prefix (default: derived from the fleet id).
     #[arg(long)]
     pub iceoryx_prefix: Option<String>,
-    /// Fleet keys from `agrifleet keys init`: mutual TLS with this process's identity
-    /// (zenoh only; every endpoint is then `quic/HOST:PORT`, QUIC with TLS 1.3, and a
-    /// process without a certificate of the fleet's CA cannot connect).
+    /// Fleet keys from `agrifleet keys init`. Every message is sealed with the fleet's
+    /// message key and every one received must be (any transport). Over zenoh, also
+    /// mutual TLS with this process's identity: every endpoint is then
+    /// `quic/HOST:PORT`, QUIC with TLS 1.3, and a process without a certificate of
+    /// the fleet's CA cannot connect.
     #[arg(long, value_name = "DIR")]
     pub keys: Option<PathBuf>,
 }
@@ -172,9 +174,9 @@ pub struct UpArgs {
     /// with "Open connection", `ws://127.0.0.1:8765`).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = protocol::log::DEFAULT_LIVE_ADDR)]
     pub live: Option<std::net::SocketAddr>,
-    /// Fly over mutual TLS with fresh fleet keys (made in the logs folder): zenoh
-    /// links are QUIC (`quic/`), and only processes holding the fleet's certificates
-    /// connect.
+    /// Fly with fresh fleet keys (made in the logs folder): every message sealed with
+    /// the fleet's key; over zenoh also mutual TLS on QUIC links (`quic/`), so only
+    /// processes holding the fleet's certificates connect.
     #[arg(long)]
     pub secure: bool,
     /// No progress bar.

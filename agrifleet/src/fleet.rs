@@ -4,6 +4,8 @@
 use crate::check::load_scenario;
 use crate::cli::{AgentArgs, BusArgs, CoordinatorArgs, TransportArg, UpArgs, ZenohModeArg};
 use anyhow::{Context, Result, anyhow, bail};
+use protocol::auth::FleetKey;
+use protocol::guard::{EpochRule, Guard};
 use protocol::msg::{Body, MissionPhase};
 use protocol::topic::{self, FleetId};
 use protocol::transport::iceoryx2::IceoryxOptions;
@@ -66,6 +68,12 @@ fn iceoryx_options(bus: &BusArgs, fleet: &FleetId, uavs: usize, role: ZenohMode)
 /// Liveliness poll period of an agent over iceoryx2 (it still polls fast at first).
 const AGENT_LIVELINESS_POLL: Duration = Duration::from_secs(2);
 
+/// The fleet's message key when `--keys` names a keys folder: every message is then
+/// sealed and every one received must be ([`protocol::auth`]), on any transport.
+pub fn fleet_key(bus: &BusArgs) -> Result<Option<FleetKey>> {
+    bus.keys.as_deref().map(crate::keys::fleet_key).transpose()
+}
+
 /// Opens the bus as `--transport` and the zenoh options say.
 pub fn open_bus(
     bus: &BusArgs,
@@ -76,9 +84,6 @@ pub fn open_bus(
     uavs: usize,
     connect_wait: Option<Duration>,
 ) -> Result<Arc<dyn Transport>> {
-    if bus.keys.is_some() && kind != TransportArg::Zenoh {
-        bail!("--keys secures zenoh links; iceoryx2 stays on one host and takes no keys");
-    }
     let config = match kind {
         TransportArg::Zenoh => {
             let mut o = ZenohOptions {
@@ -194,6 +199,7 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
         Some(wait),
     )?;
     let mut cfg = coordinator::run::CoordinatorRunConfig::new(scenario, fleet.clone());
+    cfg.key = fleet_key(&args.bus)?;
     cfg.log = args.log.clone();
     cfg.report = args.report.clone();
     if let Some(step) = args.step {
@@ -266,6 +272,7 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
     let kind = transport_kind(&args.bus, local.as_ref());
     let uavs = local.as_ref().map_or(16, |s| s.fleet().starts.len());
     let identity = crate::keys::uav(args.id);
+    let key = fleet_key(&args.bus)?;
     let bus = open_bus(
         &args.bus,
         kind,
@@ -280,12 +287,13 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
         Some(s) => s,
         None => {
             tracing::info!("waiting for the coordinator's scenario");
-            fetch_scenario(bus.as_ref(), &fleet, wait)?
+            fetch_scenario(bus.as_ref(), &fleet, &identity, key.clone(), wait)?
         }
     };
     let mut cfg = drone_agent::run::AgentRunConfig::new(scenario, args.id, fleet);
     cfg.wait_timeout = wait;
     cfg.failsafe = failsafe;
+    cfg.key = key;
     cfg.log = args.log.clone();
     let summary = drone_agent::run::run(bus.clone(), &cfg, &stop)?;
     Ok(match (summary.failsafe, summary.phase) {
@@ -314,20 +322,26 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
 pub const FAILSAFE_EXIT: u8 = 3;
 
 /// Waits for the scenario text the coordinator publishes while it waits for agents.
-fn fetch_scenario(bus: &dyn Transport, fleet: &FleetId, wait: Duration) -> Result<Scenario> {
+/// The text passes the same checks as every message (a scenario text has no bounds
+/// to check yet): sealed with the fleet key if there is one, this fleet's, from the
+/// coordinator on the scenario topic.
+fn fetch_scenario(
+    bus: &dyn Transport,
+    fleet: &FleetId,
+    identity: &str,
+    key: Option<FleetKey>,
+    wait: Duration,
+) -> Result<Scenario> {
     let sub = bus.subscribe(&topic::scenario(fleet).as_pattern())?;
+    let mut guard = Guard::new(fleet, identity, None, key, EpochRule::FromCoordinator);
     let deadline = Instant::now() + wait;
     while Instant::now() < deadline {
-        if let Some(d) = sub.recv_timeout(Duration::from_millis(200))? {
-            match protocol::codec::decode(&d.payload) {
-                Ok(env) => {
-                    if let Body::ScenarioText(s) = env.body {
-                        return Scenario::parse(&s.text, &s.origin)
-                            .with_context(|| format!("the coordinator's scenario {}", s.origin));
-                    }
-                }
-                Err(e) => tracing::warn!("dropped an undecodable message: {e}"),
-            }
+        if let Some(d) = sub.recv_timeout(Duration::from_millis(200))?
+            && let Some(env) = guard.admit(&d.topic, &d.payload)
+            && let Body::ScenarioText(s) = env.body
+        {
+            return Scenario::parse(&s.text, &s.origin)
+                .with_context(|| format!("the coordinator's scenario {}", s.origin));
         }
     }
     Err(anyhow!(
@@ -386,9 +400,6 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
         keys: None,
     };
     let kind = transport_kind(&bus_args, Some(&scenario));
-    if args.secure && kind != TransportArg::Zenoh {
-        bail!("--secure flies over zenoh with mutual TLS (QUIC); iceoryx2 stays on one host");
-    }
     // A fleet id of its own, so parallel runs on one machine never hear each other.
     let fleet = format!(
         "{}-{}",

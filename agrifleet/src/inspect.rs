@@ -14,11 +14,13 @@
 use crate::bench::{Stats, percentile_stats};
 use anyhow::{Context, Result};
 use clap::Args;
+use protocol::guard::{DropReason, Drops, EpochRule, Guard};
 use protocol::log::{LogMessage, LogReader, WIRE_MESSAGE_ENCODING};
 use protocol::msg::{
     Body, FieldMap, FlightState, MessageRef, MissionPhase, MissionSummary, ObstacleMotion, Plan,
     Region, Telemetry, UavId,
 };
+use protocol::topic::{FleetId, sender};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
@@ -69,6 +71,12 @@ pub struct LoadedLog {
     pub first_undecodable: Option<String>,
     /// Non-wire (Foxglove) messages.
     pub other_messages: u64,
+    /// The mission epoch the coordinator stored in the log's metadata, if it did.
+    pub epoch: Option<u64>,
+    /// Wire messages left out because the fleet's receivers drop them (another
+    /// epoch, a sender that may not send them, a repeat), by reason; counted only
+    /// when the log names its epoch.
+    pub set_aside: Drops,
 }
 
 /// Counts of one channel.
@@ -123,6 +131,21 @@ pub fn load(path: &Path) -> Result<LoadedLog> {
         undecodable: 0,
         first_undecodable: None,
         other_messages: 0,
+        epoch: None,
+        set_aside: Drops::new(),
+    };
+    // The coordinator's log names its mission's epoch: what reached the bus from
+    // elsewhere (a replayed log, a forger) is then set aside by the same checks the
+    // fleet's receivers make, except the seal and the scenario's bounds.
+    log.epoch = log
+        .metadata
+        .get(protocol::log::EPOCH_KEY)
+        .and_then(|e| u64::from_str_radix(e.trim_start_matches("0x"), 16).ok());
+    let mut guard = match (log.epoch, log.metadata.get("fleet")) {
+        (Some(e), Some(f)) => FleetId::new(f)
+            .ok()
+            .map(|fleet| Guard::new(&fleet, "inspect", None, None, EpochRule::Own(e))),
+        _ => None,
     };
     let stream = reader
         .raw_messages()
@@ -157,7 +180,19 @@ pub fn load(path: &Path) -> Result<LoadedLog> {
             log.other_messages += 1;
             continue;
         }
-        match protocol::codec::decode(&m.data) {
+        let decoded = match guard.as_mut() {
+            Some(g) => match g.check(&m.topic, &m.data) {
+                Ok(Some(env)) => Ok(env),
+                Ok(None) => continue,
+                Err((DropReason::Undecodable, e)) => Err(e),
+                Err((reason, _)) => {
+                    *log.set_aside.entry(reason).or_default() += 1;
+                    continue;
+                }
+            },
+            None => protocol::codec::decode(&m.data).map_err(|e| e.to_string()),
+        };
+        match decoded {
             Ok(envelope) => log.messages.push(LogMessage {
                 topic: m.topic,
                 log_time_ns: m.log_time_ns,
@@ -439,6 +474,13 @@ pub struct Inspection {
     pub obstacles: Obstacles,
     /// Sensed -> applied latency.
     pub latency: Latency,
+    /// The mission epoch from the log's metadata (hex).
+    pub epoch: Option<String>,
+    /// Logged messages left out as the fleet's receivers drop them, by reason.
+    pub set_aside: Drops,
+    /// What each process dropped from the bus, by reason, as it said last: the
+    /// coordinator's final summary and each UAV's last telemetry.
+    pub dropped: BTreeMap<String, Drops>,
 }
 
 fn state_name(s: FlightState) -> String {
@@ -609,6 +651,8 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
         wire_messages: log.messages.len() as u64,
         undecodable_messages: log.undecodable,
         foxglove_messages: log.other_messages,
+        epoch: log.epoch.map(|e| format!("{e:#x}")),
+        set_aside: log.set_aside.clone(),
         mission: Outcome {
             phase: "unknown".into(),
             ..Outcome::default()
@@ -754,6 +798,7 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
             u.min_clearance_m = (t.min_clearance_m.is_finite() && t.min_clearance_m < f64::MAX)
                 .then_some(t.min_clearance_m);
             if let Some(s) = &t.step {
+                r.dropped.insert(sender::uav(*id), s.dropped.clone());
                 u.local_replans = s.replans;
                 u.collisions = s.collisions;
                 u.stop_turns = s.stop_turns;
@@ -763,6 +808,10 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
             u.final_state = "no telemetry".into();
         }
         r.replans.local += u.local_replans;
+    }
+    if let Some(m) = &r.mission.summary {
+        r.dropped
+            .insert(sender::COORDINATOR.to_string(), m.dropped.clone());
     }
     r.uavs = uavs.into_values().collect();
     r.replans.planning_records = planners.into_values().collect();
@@ -903,6 +952,21 @@ pub fn to_text(r: &Inspection) -> String {
         r.foxglove_messages,
         r.messages_by_sender.len()
     );
+    if let Some(e) = &r.epoch {
+        let _ = writeln!(
+            s,
+            "epoch        {e}; {}",
+            if r.set_aside.is_empty() {
+                "every logged message is of it".to_string()
+            } else {
+                format!(
+                    "{} logged messages set aside as the fleet drops them ({})",
+                    protocol::guard::total(&r.set_aside),
+                    protocol::guard::describe(&r.set_aside)
+                )
+            }
+        );
+    }
     let t = &r.time;
     let _ = writeln!(
         s,
@@ -938,6 +1002,24 @@ pub fn to_text(r: &Inspection) -> String {
             m.obstacle_reports,
             m.sim_duration_s,
             m.wall_s
+        );
+    }
+    if !r.dropped.is_empty() {
+        let total: u64 = r.dropped.values().map(protocol::guard::total).sum();
+        let detail: Vec<String> = r
+            .dropped
+            .iter()
+            .filter(|(_, d)| !d.is_empty())
+            .map(|(who, d)| format!("{who}: {}", protocol::guard::describe(d)))
+            .collect();
+        let _ = writeln!(
+            s,
+            "dropped      {total} messages from the bus{}",
+            if detail.is_empty() {
+                " by any process".to_string()
+            } else {
+                format!(" ({})", detail.join("; "))
+            }
         );
     }
     match &r.coverage {

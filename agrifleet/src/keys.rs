@@ -12,9 +12,11 @@
 //! | `ca.crt`, `ca.key` | the fleet CA (keep `ca.key` on the ground station, or offline) |
 //! | `<identity>.crt`, `<identity>.key` | one process's certificate and private key |
 //! | `zenoh/<identity>.json5` | its zenoh configuration (mTLS on, QUIC links only) |
+//! | `fleet.key` | the fleet's message key (hex): every message is sealed with it |
 
 use crate::cli::KeysInitArgs;
 use anyhow::{Context, Result, bail};
+use protocol::auth::FleetKey;
 use protocol::transport::zenoh::ZenohTls;
 use rcgen::{
     BasicConstraints, CertificateParams, DnType, ExtendedKeyUsagePurpose, IsCa, Issuer, KeyPair,
@@ -30,6 +32,27 @@ pub const COORDINATOR: &str = "coordinator";
 pub const REPLAY: &str = "replay";
 /// The identity of read-only tools (the progress bar of `up`).
 pub const OBSERVER: &str = "observer";
+
+/// The fleet's message key in a keys folder ([`protocol::auth`]).
+pub const FLEET_KEY: &str = "fleet.key";
+
+/// A fresh fleet key from the thread's generator (ChaCha seeded by the OS).
+fn new_fleet_key() -> FleetKey {
+    use rand::RngExt;
+    let mut bytes = [0u8; protocol::auth::KEY_BYTES];
+    rand::rng().fill(&mut bytes[..]);
+    FleetKey::from_bytes(bytes)
+}
+
+/// The fleet's message key from the keys folder `dir`.
+pub fn fleet_key(dir: &Path) -> Result<FleetKey> {
+    FleetKey::load(&dir.join(FLEET_KEY)).with_context(|| {
+        format!(
+            "{} holds no fleet message key: make the folder again with `agrifleet keys init`",
+            dir.display()
+        )
+    })
+}
 
 /// The identity of UAV `id`'s agent.
 pub fn uav(id: u32) -> String {
@@ -121,6 +144,7 @@ pub fn init(fleet: &str, uavs: u32, hosts: &[String], out: &Path) -> Result<Keys
             false,
         )?;
     }
+    write_file(&out.join(FLEET_KEY), &new_fleet_key().to_hex(), true)?;
     let manifest = KeysManifest {
         fleet: fleet.to_string(),
         uavs,

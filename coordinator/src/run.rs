@@ -8,6 +8,8 @@ pub use crate::mission::{
     MissionReport, Progress, RemainderCall, STUCK_UNSAFE_S, UavReport,
 };
 use crate::mission::{Host, Input, Mission, MissionError, Outputs, RunFigures};
+use protocol::auth::FleetKey;
+use protocol::guard::{Bounds, EpochRule, Guard};
 use protocol::log::{Recorder, RecorderHandle, RecorderOptions};
 use protocol::msg::{Body, MissionPhase, MissionStatus, ScenarioText, UavId};
 use protocol::topic::{self, FleetId, sender};
@@ -50,6 +52,13 @@ pub struct CoordinatorRunConfig {
     /// Called after every tick with the mission's figures (a progress bar). Without
     /// it the coordinator logs them every 5 s instead. Default none.
     pub on_progress: Option<OnProgress>,
+    /// The mission epoch stamped on every message ([`protocol::msg::Header::epoch`]).
+    /// Default none: a fresh random one per run, so no message of another run (a
+    /// replayed log) is taken for this one's.
+    pub epoch: Option<u64>,
+    /// The fleet key, when the fleet seals its messages ([`protocol::auth`]): every
+    /// message sent is sealed and every one received must be. Default none.
+    pub key: Option<FleetKey>,
 }
 
 /// A progress callback: the mission's figures after each tick. Called on the
@@ -81,6 +90,19 @@ impl CoordinatorRunConfig {
             rejoin_grace: Duration::from_secs(2),
             live: None,
             on_progress: None,
+            epoch: None,
+            key: None,
+        }
+    }
+}
+
+/// A fresh mission epoch: random, never 0 (0 means "none yet" on an agent's hello).
+pub fn draw_epoch() -> u64 {
+    use rand::RngExt;
+    loop {
+        let e: u64 = rand::rng().random();
+        if e != 0 {
+            return e;
         }
     }
 }
@@ -128,18 +150,24 @@ pub fn run(
     let scenario = &cfg.scenario;
     let fleet = &cfg.fleet;
     let mut mission = Mission::new(scenario.clone(), cfg.step_s, cfg.time_factor)?;
+    let epoch = cfg.epoch.unwrap_or_else(draw_epoch);
+    tracing::info!(epoch = format!("{epoch:#x}"), "mission epoch");
     let recorder: Option<RecorderHandle> = match &cfg.log {
-        Some(path) => Some(Recorder::spawn_with_sink(
-            transport.clone(),
-            fleet,
-            path,
-            RecorderOptions::default(),
-            cfg.live.clone(),
-        )?),
+        Some(path) => {
+            let mut options = RecorderOptions::default();
+            options.log.epoch = Some(epoch);
+            Some(Recorder::spawn_with_sink(
+                transport.clone(),
+                fleet,
+                path,
+                options,
+                cfg.live.clone(),
+            )?)
+        }
         None => None,
     };
-    let mut bus = Bus::open(transport, fleet, scenario.fleet().count)?;
-    let mut out = bus.outbox()?;
+    let mut bus = Bus::open(transport, cfg, epoch)?;
+    let mut out = bus.outbox(epoch, cfg.key.clone())?;
     let _token = bus
         .transport
         .declare_token(&topic::liveliness(fleet, sender::COORDINATOR)?)?;
@@ -196,8 +224,17 @@ pub fn run(
         &mut Sink(&mut out),
         published,
         wall_start.elapsed().as_secs_f64(),
+        bus.guard.drops().clone(),
     )?;
     bus.drain(&mut mission, cfg)?;
+    let dropped = bus.guard.drops().clone();
+    if !dropped.is_empty() {
+        tracing::warn!(
+            "the coordinator dropped {} messages from the bus: {}",
+            protocol::guard::total(&dropped),
+            protocol::guard::describe(&dropped)
+        );
+    }
     let messages_published = out.published().saturating_add(mission.agents_published());
     let messages_logged = match recorder {
         Some(r) => {
@@ -212,6 +249,7 @@ pub fn run(
         messages_logged,
         wall_s: wall_start.elapsed().as_secs_f64(),
         log: cfg.log.clone(),
+        dropped,
     })?;
     if let Some(path) = &cfg.report {
         write_report(path, &report)?;
@@ -259,6 +297,8 @@ struct Bus {
     transport: Arc<dyn Transport>,
     fleet: FleetId,
     inputs: Subscription,
+    /// Checks and counts what comes in.
+    guard: Guard,
     watch: LivelinessWatch,
     /// Agents whose liveliness vanished and since when, not yet handed to the mission
     /// as lost: they may come back within the rejoin grace.
@@ -272,7 +312,27 @@ impl Bus {
     /// Subscribes to hellos, telemetry and obstacle reports and watches liveliness;
     /// advertises what the coordinator publishes later, so agents are connected to a
     /// topic before its first message (a field update after the first report).
-    fn open(transport: Arc<dyn Transport>, fleet: &FleetId, uavs: usize) -> Result<Self, RunError> {
+    fn open(
+        transport: Arc<dyn Transport>,
+        cfg: &CoordinatorRunConfig,
+        epoch: u64,
+    ) -> Result<Self, RunError> {
+        let fleet = &cfg.fleet;
+        let uavs = cfg.scenario.fleet().count;
+        let field = cfg.scenario.field();
+        let bounds = Bounds {
+            width: field.width_cells,
+            height: field.height_cells,
+            cell_size_m: field.cell_size_m,
+            uavs: uavs as u32,
+        };
+        let guard = Guard::new(
+            fleet,
+            sender::COORDINATOR,
+            Some(bounds),
+            cfg.key.clone(),
+            EpochRule::Own(epoch),
+        );
         let inputs = protocol::transport::subscribe_many(
             transport.as_ref(),
             &[
@@ -296,29 +356,30 @@ impl Bus {
             transport,
             fleet: fleet.clone(),
             inputs,
+            guard,
             watch,
             missing: BTreeMap::new(),
         })
     }
 
-    fn outbox(&self) -> Result<Outbox, RunError> {
+    fn outbox(&self, epoch: u64, key: Option<FleetKey>) -> Result<Outbox, RunError> {
         Ok(Outbox::new(
             self.transport.clone(),
-            protocol::msg::Stamper::new(&self.fleet, sender::COORDINATOR)?,
-        ))
+            protocol::msg::Stamper::new(&self.fleet, sender::COORDINATOR)?.with_epoch(epoch),
+        )
+        .with_key(key))
     }
 
     /// The next message as a mission input, waiting at most `timeout`; `None` when
     /// nothing (or nothing the mission takes) came.
-    fn recv(&self, timeout: Duration) -> Result<Option<Input>, RunError> {
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Input>, RunError> {
         let Some(d) = self.inputs.recv_timeout(timeout)? else {
             return Ok(None);
         };
-        let Ok(env) = protocol::codec::decode(&d.payload) else {
-            tracing::warn!("dropped an undecodable message on {}", d.topic);
-            return Ok(None);
-        };
-        Ok(Input::from_envelope(env))
+        Ok(self
+            .guard
+            .admit(&d.topic, &d.payload)
+            .and_then(Input::from_envelope))
     }
 
     /// UAVs whose liveliness token vanished since the last call.
@@ -394,7 +455,7 @@ impl Bus {
     /// Waits for every expected agent's hello, publishing the scenario twice a second
     /// for agents started without the file.
     fn wait_for_hellos(
-        &self,
+        &mut self,
         mission: &mut Mission,
         out: &mut Outbox,
         cfg: &CoordinatorRunConfig,
@@ -465,7 +526,7 @@ impl Bus {
     /// Waits (at most the drain timeout) for every agent's last telemetry. An agent's
     /// last telemetry may still be queued when its token vanishes: a vanished agent
     /// gets a short grace before it is taken as gone.
-    fn drain(&self, mission: &mut Mission, cfg: &CoordinatorRunConfig) -> Result<(), RunError> {
+    fn drain(&mut self, mission: &mut Mission, cfg: &CoordinatorRunConfig) -> Result<(), RunError> {
         let drain_start = Instant::now();
         let mut vanished_at: BTreeMap<UavId, Instant> = BTreeMap::new();
         let grace = Duration::from_millis(500);

@@ -5,6 +5,7 @@
 
 use crate::node::{AgentNode, NodeError, Wire};
 pub use crate::node::{AgentRunSummary, Failsafe, IDSTAR_PLANNER};
+use protocol::auth::FleetKey;
 use protocol::log::{LogOptions, LogWriter};
 use protocol::msg::{Envelope, UavId};
 use protocol::topic::{self, FleetId, sender};
@@ -35,6 +36,9 @@ pub struct AgentRunConfig {
     /// The agent's own flight log: every message it publishes, as MCAP. It outlives
     /// the coordinator's log, so it shows the failsafe (`agrifleet inspect`).
     pub log: Option<std::path::PathBuf>,
+    /// The fleet key, when the fleet seals its messages ([`protocol::auth`]): every
+    /// message sent is sealed and every one received must be. Default none.
+    pub key: Option<FleetKey>,
 }
 
 impl AgentRunConfig {
@@ -49,6 +53,7 @@ impl AgentRunConfig {
             hello_period: Duration::from_millis(500),
             failsafe: Duration::from_secs(10),
             log: None,
+            key: None,
         }
     }
 }
@@ -87,12 +92,16 @@ struct Bus {
     transport: Arc<dyn Transport>,
     buf: Vec<u8>,
     log: Option<(LogWriter, Instant)>,
+    key: Option<FleetKey>,
 }
 
 impl Wire for Bus {
     fn publish(&mut self, env: &Envelope) -> Result<(), protocol::Error> {
         let topic = env.topic()?;
         protocol::codec::encode_into(env, &mut self.buf)?;
+        if let Some(key) = &self.key {
+            key.seal(&mut self.buf);
+        }
         self.transport.publish(&topic, &self.buf)?;
         if let Some((log, flushed)) = self.log.as_mut() {
             log.write_wire(topic.as_str(), &self.buf)?;
@@ -117,10 +126,10 @@ impl Inputs {
     /// Hands everything available to the node; waits up to `wait` for the first.
     fn pump(&self, node: &mut AgentNode, wait: Duration) -> Result<(), RunError> {
         if let Some(d) = self.all.recv_timeout(wait)? {
-            node.accept(&d.payload);
+            node.accept(&d.topic, &d.payload);
         }
         while let Some(d) = self.all.try_recv()? {
-            node.accept(&d.payload);
+            node.accept(&d.topic, &d.payload);
         }
         Ok(())
     }
@@ -129,7 +138,7 @@ impl Inputs {
     /// how to apply a report early, and to keep its queues drained).
     fn read_peers(&self, node: &mut AgentNode) -> Result<(), RunError> {
         while let Some(d) = self.peers.try_recv()? {
-            node.accept(&d.payload);
+            node.accept(&d.topic, &d.payload);
         }
         Ok(())
     }
@@ -217,6 +226,7 @@ pub fn run(
         transport: transport.clone(),
         buf: Vec::new(),
         log,
+        key: cfg.key.clone(),
     };
     let result = fly(transport, cfg, stop, &mut bus);
     if let Some((log, _)) = bus.log.take() {
@@ -291,6 +301,7 @@ fn fly(
     tracing::info!(uav = me, "coordinator found; saying hello");
     let started = Instant::now();
     let mut node = AgentNode::new(&cfg.scenario, me, fleet, cfg.sub_step_s)?
+        .with_key(cfg.key.clone())
         .with_wall_clock(move || started.elapsed().as_secs_f64());
     let mut coordinator = Coordinator {
         watch,

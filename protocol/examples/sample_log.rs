@@ -241,6 +241,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     messages_published: published + 1,
                     sim_duration_s: 12.3,
                     wall_s: 0.1,
+                    dropped: Default::default(),
                 }),
             },
         )?,

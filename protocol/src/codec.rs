@@ -10,6 +10,8 @@
 //! +------+------+-------------------------------------------------+
 //! ```
 //!
+//! A sealed message ([`crate::auth`]) has a 16-byte tag after this.
+//!
 //! The protocol version is the first header field, so [`decode`] reads it first and
 //! refuses a message of another version with [`Error::VersionMismatch`] before
 //! trying to make sense of the rest. Decoding is bounded: a message over
@@ -90,21 +92,33 @@ fn check_prefix(bytes: &[u8]) -> Result<&[u8]> {
     Ok(rest)
 }
 
-/// Decodes a message. Never panics; allocates at most about [`MAX_MESSAGE_BYTES`].
+/// Decodes a message, sealed ([`crate::auth`]: a tag after it, not checked here) or
+/// not. Never panics; allocates at most about [`MAX_MESSAGE_BYTES`].
 ///
 /// Errors: [`Error::TooLarge`], [`Error::BadMagic`], [`Error::VersionMismatch`],
-/// [`Error::Malformed`] (including trailing bytes after the message).
+/// [`Error::Malformed`] (including trailing bytes after the message that are not one
+/// tag).
 pub fn decode(bytes: &[u8]) -> Result<Envelope> {
+    decode_with(bytes, true)
+}
+
+/// [`decode`] of exactly one message with nothing after it: what a receiver decodes
+/// once [`crate::auth::FleetKey::open`] has taken the tag off.
+pub fn decode_unsealed(bytes: &[u8]) -> Result<Envelope> {
+    decode_with(bytes, false)
+}
+
+fn decode_with(bytes: &[u8], tag_allowed: bool) -> Result<Envelope> {
     let rest = check_prefix(bytes)?;
     let (envelope, used): (Envelope, usize) = bincode::serde::decode_from_slice(rest, CONFIG)
         .map_err(|e| Error::Malformed {
             detail: e.to_string(),
         })?;
-    if used != rest.len() {
+    let trailing = rest.len() - used;
+    if trailing != 0 && !(tag_allowed && trailing == crate::auth::TAG_BYTES) {
         return Err(Error::Malformed {
             detail: format!(
-                "{} trailing bytes after a {}-byte message",
-                rest.len() - used,
+                "{trailing} trailing bytes after a {}-byte message",
                 used + MAGIC.len()
             ),
         });

@@ -60,9 +60,11 @@
     allow(dead_code, unused_variables, unreachable_code)
 )]
 
+pub mod auth;
 pub mod bench;
 pub mod codec;
 pub mod error;
+pub mod guard;
 pub mod log;
 pub mod msg;
 pub mod sched;

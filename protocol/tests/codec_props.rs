@@ -53,6 +53,11 @@ fn step_done() -> impl Strategy<Value = StepDone> {
         any::<u64>(),
         any::<u64>(),
         any::<bool>(),
+        prop::collection::btree_map(
+            prop::sample::select(protocol::guard::DropReason::ALL.to_vec()),
+            any::<u64>(),
+            0..8,
+        ),
     )
         .prop_map(
             |(
@@ -65,6 +70,7 @@ fn step_done() -> impl Strategy<Value = StepDone> {
                 obstacle_reports,
                 stop_turns,
                 last,
+                dropped,
             )| StepDone {
                 tick,
                 last_report_seq,
@@ -75,6 +81,7 @@ fn step_done() -> impl Strategy<Value = StepDone> {
                 obstacle_reports,
                 stop_turns,
                 last,
+                dropped,
             },
         )
 }
@@ -375,6 +382,7 @@ fn body() -> impl Strategy<Value = Body> {
                         messages_published,
                         sim_duration_s,
                         wall_s,
+                        dropped: Default::default(),
                     }
                 ),
             })),
@@ -402,19 +410,29 @@ fn body() -> impl Strategy<Value = Body> {
 }
 
 fn envelope() -> impl Strategy<Value = Envelope> {
-    (name(), name(), any::<u64>(), finite(), any::<u64>(), body()).prop_map(
-        |(fleet, sender, seq, sim_time_s, wall_time_ns, body)| Envelope {
-            header: Header {
-                protocol_version: PROTOCOL_VERSION,
-                fleet,
-                sender,
-                seq,
-                sim_time_s,
-                wall_time_ns,
-            },
-            body,
-        },
+    (
+        name(),
+        name(),
+        any::<u64>(),
+        any::<u64>(),
+        finite(),
+        any::<u64>(),
+        body(),
     )
+        .prop_map(
+            |(fleet, sender, epoch, seq, sim_time_s, wall_time_ns, body)| Envelope {
+                header: Header {
+                    protocol_version: PROTOCOL_VERSION,
+                    fleet,
+                    sender,
+                    epoch,
+                    seq,
+                    sim_time_s,
+                    wall_time_ns,
+                },
+                body,
+            },
+        )
 }
 
 /// A mutation of valid bytes: flip, overwrite, insert, delete, truncate.
@@ -528,6 +546,7 @@ fn oversized_claims_are_refused_within_the_limit() {
             protocol_version: PROTOCOL_VERSION,
             fleet: "f".into(),
             sender: "s".into(),
+            epoch: 0,
             seq: 0,
             sim_time_s: 0.0,
             wall_time_ns: 0,

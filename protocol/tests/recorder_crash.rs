@@ -33,6 +33,7 @@ fn message(i: u64) -> Envelope {
             protocol_version: PROTOCOL_VERSION,
             fleet: "crash".into(),
             sender: "uav-1".into(),
+            epoch: 7,
             seq: i,
             sim_time_s: i as f64 * 0.01,
             wall_time_ns: 1_700_000_000_000_000_000 + i * 10_000_000,

@@ -15,6 +15,17 @@ use drone_agent::run::AgentRunConfig;
 use protocol::msg::{Body, Envelope, Stamper};
 use protocol::topic::{FleetId, sender};
 
+/// The harness mission's epoch: any but 0 (a real coordinator draws one).
+const EPOCH: u64 = 1;
+
+/// A message as the bus carries it: its topic and its bytes.
+fn wire(env: &Envelope) -> Result<(String, Vec<u8>), protocol::Error> {
+    Ok((
+        env.topic()?.as_str().to_owned(),
+        protocol::codec::encode(env)?,
+    ))
+}
+
 /// What stops the harness.
 #[derive(Debug, thiserror::Error)]
 pub enum HarnessError {
@@ -57,7 +68,7 @@ impl Harness {
         Ok(Harness {
             mission,
             agents,
-            coordinator: Stamper::new(&fleet, sender::COORDINATOR)?,
+            coordinator: Stamper::new(&fleet, sender::COORDINATOR)?.with_epoch(EPOCH),
         })
     }
 
@@ -100,10 +111,10 @@ impl Harness {
                 a.fly_alone(&mut flown)?;
             }
             for env in &flown {
-                let bytes = protocol::codec::encode(env)?;
+                let (topic, bytes) = wire(env)?;
                 for a in &mut self.agents {
                     if sender::uav(a.uav()) != env.header.sender {
-                        a.accept(&bytes);
+                        a.accept(&topic, &bytes);
                     }
                 }
             }
@@ -157,7 +168,8 @@ impl Harness {
     fn finish(mut self) -> Result<MissionReport, HarnessError> {
         let mut out = Vec::new();
         let published = self.coordinator.next_seq();
-        self.mission.finish(&mut out, published, 0.0)?;
+        self.mission
+            .finish(&mut out, published, 0.0, Default::default())?;
         self.deliver_to_agents(out)?;
         let mut last = Vec::new();
         for a in &mut self.agents {
@@ -171,15 +183,16 @@ impl Harness {
             messages_logged: 0,
             wall_s: 0.0,
             log: None,
+            dropped: Default::default(),
         })?)
     }
 
     /// Stamps the coordinator's messages and hands their bytes to every agent.
     fn deliver_to_agents(&mut self, out: Vec<(f64, Body)>) -> Result<(), HarnessError> {
         for (sim_s, body) in out {
-            let bytes = protocol::codec::encode(&self.coordinator.stamp(sim_s, body))?;
+            let (topic, bytes) = wire(&self.coordinator.stamp(sim_s, body))?;
             for a in &mut self.agents {
-                a.accept(&bytes);
+                a.accept(&topic, &bytes);
             }
         }
         Ok(())
@@ -190,10 +203,10 @@ impl Harness {
     /// agent or mission acts on.
     fn deliver_to_peers(&mut self, sent: &[Envelope]) -> Result<(), HarnessError> {
         for env in sent {
-            let bytes = protocol::codec::encode(env)?;
+            let (topic, bytes) = wire(env)?;
             for a in &mut self.agents {
                 if sender::uav(a.uav()) != env.header.sender {
-                    a.accept(&bytes);
+                    a.accept(&topic, &bytes);
                 }
             }
         }

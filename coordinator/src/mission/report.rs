@@ -2,6 +2,7 @@
 //! report (DESIGN.md section 5).
 
 use super::{AgentView, Mission, MissionError, Outputs, Stage};
+use protocol::guard::Drops;
 use protocol::msg::{
     Body, FlightState, MissionPhase, MissionStatus, MissionSummary, StepDone, UavId, UavSummary,
 };
@@ -37,6 +38,8 @@ pub struct UavReport {
     pub lost: bool,
     /// Messages it published.
     pub messages_published: u64,
+    /// Messages from the bus it dropped, by reason, as its last telemetry said.
+    pub dropped: Drops,
 }
 
 /// The mission report (DESIGN.md section 5).
@@ -101,6 +104,11 @@ pub struct MissionReport {
     pub ticks: u64,
     /// The log file.
     pub log: Option<PathBuf>,
+    /// Messages from the bus the coordinator dropped, by reason (per UAV:
+    /// [`UavReport::dropped`]).
+    pub dropped: Drops,
+    /// Messages dropped by every process: the coordinator and the agents.
+    pub messages_dropped: u64,
 }
 
 /// What the process around a mission measured, for its report.
@@ -116,6 +124,8 @@ pub struct RunFigures {
     pub wall_s: f64,
     /// The log file.
     pub log: Option<PathBuf>,
+    /// Messages from the bus the coordinator dropped, by reason.
+    pub dropped: Drops,
 }
 
 /// A figure that is only defined when something was measured (JSON has no infinity).
@@ -137,6 +147,7 @@ impl Mission {
         out: &mut impl Outputs,
         published: u64,
         wall_s: f64,
+        dropped: Drops,
     ) -> Result<(), MissionError> {
         self.expect(Stage::Over, "finish")?;
         out.send(self.sim_s, Body::Coverage(self.coverage_message()))?;
@@ -175,6 +186,7 @@ impl Mission {
             messages_published: published.saturating_add(2),
             sim_duration_s: self.sim_s,
             wall_s,
+            dropped,
         };
         out.send(
             self.sim_s,
@@ -302,6 +314,15 @@ impl Mission {
             planning_s: self.planning_s,
             ticks: self.tick,
             log: figures.log.clone(),
+            dropped: figures.dropped.clone(),
+            messages_dropped: total(
+                std::iter::once(protocol::guard::total(&figures.dropped)).chain(
+                    self.agents
+                        .values()
+                        .filter_map(step_of)
+                        .map(|s| protocol::guard::total(&s.dropped)),
+                ),
+            ),
         })
     }
 
@@ -322,6 +343,7 @@ impl Mission {
             final_state: t.map_or("Idle".into(), |t| format!("{:?}", t.state)),
             lost: !a.alive && a.final_count.is_none(),
             messages_published: a.final_count.unwrap_or(0),
+            dropped: s.map(|s| s.dropped.clone()).unwrap_or_default(),
         }
     }
 }

@@ -98,6 +98,7 @@ fn telemetry(
             obstacle_reports: 0,
             stop_turns: 0,
             last: false,
+            dropped: Default::default(),
         }),
     })
 }
@@ -173,7 +174,8 @@ fn region_cells(m: &Mission, uav: UavId) -> Vec<Cell> {
 /// Ends a mission that is over and returns its report.
 fn finish(m: &mut Mission) -> MissionReport {
     let mut out = Vec::new();
-    m.finish(&mut out, 10, 0.0).expect("finish");
+    m.finish(&mut out, 10, 0.0, Default::default())
+        .expect("finish");
     let status = out.iter().find_map(|(_, b)| match b {
         Body::MissionStatus(s) => Some(s),
         _ => None,
@@ -551,7 +553,8 @@ fn the_last_telemetry_after_the_end_gives_the_final_counts() {
         m.handle(telemetry(u, 1, p, FlightState::Done, &cells, None));
     }
     m.end_tick(&mut out, &Inline).expect("end_tick");
-    m.finish(&mut out, 0, 0.0).expect("finish");
+    m.finish(&mut out, 0, 0.0, Default::default())
+        .expect("finish");
     assert_eq!(m.awaiting_last(), vec![0, 1]);
     let Input::Telemetry(mut last) = telemetry(0, 1, start_of(&m, 0), FlightState::Done, &[], None)
     else {

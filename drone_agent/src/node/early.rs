@@ -43,16 +43,8 @@ pub(super) struct Inbox {
 }
 
 impl Inbox {
-    /// Decodes and files one message; bytes that do not decode or validate are dropped
-    /// with a warning (a bad peer must not crash the agent).
-    pub(super) fn accept(&mut self, me: UavId, payload: &[u8]) {
-        let env = match protocol::codec::decode(payload).and_then(|e| e.validate().map(|_| e)) {
-            Ok(e) => e,
-            Err(e) => {
-                tracing::warn!("dropped an undecodable message: {e}");
-                return;
-            }
-        };
+    /// Files one message the guard passed.
+    pub(super) fn accept(&mut self, me: UavId, env: Envelope) {
         match &env.body {
             Body::Plan(p)
                 if p.uav == me
@@ -566,7 +558,7 @@ mod tests {
     }
 
     fn receive(inbox: &mut Inbox, env: &Envelope) {
-        inbox.accept(0, &protocol::codec::encode(env).unwrap());
+        inbox.accept(0, env.clone());
     }
 
     struct Run {

@@ -23,6 +23,8 @@ use convert::{Emitted, cells_of, emit, pt, telemetry};
 use early::{EarlyReports, Inbox};
 use field_model::dynamic::DynamicField;
 use field_model::{Cell, Point, Vector};
+use protocol::auth::FleetKey;
+use protocol::guard::{Bounds, Drops, EpochRule, Guard};
 use protocol::msg::{
     AgentHello, Barrier, Body, Envelope, FlightState, MissionPhase, Stamper, Step, StepDone, UavId,
 };
@@ -127,6 +129,8 @@ pub struct AgentRunSummary {
     pub ticks: u64,
     /// Distance flown, metres.
     pub distance_m: f64,
+    /// Messages from the bus it dropped, by reason.
+    pub dropped: Drops,
 }
 
 /// Counters that go into every tick's telemetry.
@@ -148,6 +152,8 @@ pub struct AgentNode {
     /// anticipated by the agent's `anticipation_s`; equipment moves and is sensed.
     schedule: DynamicField,
     metrics: TrackMetrics,
+    /// Checks and counts what comes from the bus.
+    guard: Guard,
     inbox: Inbox,
     early: EarlyReports,
     stamper: Stamper,
@@ -209,6 +215,19 @@ impl AgentNode {
         let cell_m = scenario.field().cell_size_m;
         let mut inbox = Inbox::default();
         inbox.fleet_size = starts.len() as u32;
+        let bounds = Bounds {
+            width: grid.0,
+            height: grid.1,
+            cell_size_m: cell_m,
+            uavs: inbox.fleet_size,
+        };
+        let guard = Guard::new(
+            fleet,
+            &sender::uav(uav),
+            Some(bounds),
+            None,
+            EpochRule::FromCoordinator,
+        );
         // Three times the field's diagonal at cruise, and a minute to spare: longer
         // than any way around the field's obstacles, short of a UAV circling forever.
         let (w, h) = (grid.0 as f64 * cell_m, grid.1 as f64 * cell_m);
@@ -225,6 +244,7 @@ impl AgentNode {
                 fleet_cfg.max_turn_rad(),
                 0.1 * fleet_cfg.cruise_speed_mps,
             ),
+            guard,
             inbox,
             early: EarlyReports::new(names, grid),
             stamper: Stamper::new(fleet, &sender::uav(uav))?,
@@ -307,10 +327,31 @@ impl AgentNode {
         Out { stamper, wire }
     }
 
-    /// Decodes and files one message from the bus; bytes that do not decode or
-    /// validate are dropped with a warning (a bad peer must not crash the agent).
-    pub fn accept(&mut self, payload: &[u8]) {
-        self.inbox.accept(self.me, payload);
+    /// Checks the sealing key of the fleet's messages ([`protocol::auth`]); the
+    /// wire seals what the agent sends with the same key.
+    pub fn with_key(mut self, key: Option<FleetKey>) -> Self {
+        self.guard.set_key(key);
+        self
+    }
+
+    /// Checks ([`Guard`]) and files one message from the bus, received on `topic`;
+    /// what fails a check is dropped and counted (a bad peer must not crash or steer
+    /// the agent). The first coordinator message names the epoch the agent stamps.
+    pub fn accept(&mut self, topic: &str, payload: &[u8]) {
+        let Some(env) = self.guard.admit(topic, payload) else {
+            return;
+        };
+        if self.stamper.epoch() == 0
+            && let Some(e) = self.guard.epoch()
+        {
+            self.stamper.set_epoch(e);
+        }
+        self.inbox.accept(self.me, env);
+    }
+
+    /// Messages from the bus dropped so far, by reason.
+    pub fn dropped(&self) -> &Drops {
+        self.guard.drops()
     }
 
     /// Whether the agent should (still) say hello: no clock has come yet.
@@ -587,6 +628,7 @@ impl AgentNode {
             obstacle_reports: self.sent.reports,
             stop_turns: self.metrics.stop_turns,
             last,
+            dropped: self.guard.drops().clone(),
         }
     }
 
@@ -773,6 +815,7 @@ impl AgentNode {
             min_clearance_m = self.metrics.min_clearance_m,
             min_clearance_at = ?self.metrics.min_clearance_at,
             failsafe = ?self.failsafe,
+            dropped = protocol::guard::describe(self.guard.drops()),
             "mission over"
         );
         Ok(AgentRunSummary {
@@ -783,6 +826,7 @@ impl AgentNode {
             messages_published: published,
             ticks: self.ticks,
             distance_m: self.agent.uav().distance_m,
+            dropped: self.guard.drops().clone(),
         })
     }
 }
@@ -839,7 +883,10 @@ max_sim_s = 60.0
     impl Coordinator {
         fn send(&mut self, node: &mut AgentNode, sim_s: f64, body: impl Into<Body>) {
             let env = self.stamper.stamp(sim_s, body);
-            node.accept(&protocol::codec::encode(&env).unwrap());
+            node.accept(
+                env.topic().unwrap().as_str(),
+                &protocol::codec::encode(&env).unwrap(),
+            );
         }
 
         fn clock(&mut self, node: &mut AgentNode, tick: u64, agents: Vec<UavId>) {
@@ -870,7 +917,9 @@ max_sim_s = 60.0
         let fleet = FleetId::new("node-unit").unwrap();
         let mut node = AgentNode::new(&scenario, 0, &fleet, 0.05).unwrap();
         let mut c = Coordinator {
-            stamper: Stamper::new(&fleet, sender::COORDINATOR).unwrap(),
+            stamper: Stamper::new(&fleet, sender::COORDINATOR)
+                .unwrap()
+                .with_epoch(1),
         };
         c.send(
             &mut node,
@@ -931,7 +980,9 @@ max_sim_s = 60.0
         let fleet = FleetId::new("node-unit").unwrap();
         let mut node = AgentNode::new(&scenario, 0, &fleet, 0.05).unwrap();
         let mut c = Coordinator {
-            stamper: Stamper::new(&fleet, sender::COORDINATOR).unwrap(),
+            stamper: Stamper::new(&fleet, sender::COORDINATOR)
+                .unwrap()
+                .with_epoch(1),
         };
         c.clock(&mut node, 1, vec![0, 1]);
         assert_eq!(node.late(), None, "its first tick");
@@ -939,6 +990,41 @@ max_sim_s = 60.0
         assert_eq!(node.late(), Some(40));
         let (flown, _, _) = flying(1);
         assert_eq!(flown.late(), None);
+    }
+
+    #[test]
+    fn messages_of_another_mission_are_dropped_counted_and_reported() {
+        let (mut node, mut c, _) = flying(2);
+        let fleet = FleetId::new("node-unit").unwrap();
+        let mut old = Coordinator {
+            stamper: Stamper::new(&fleet, sender::COORDINATOR)
+                .unwrap()
+                .with_epoch(2),
+        };
+        old.send(
+            &mut node,
+            1.0,
+            MissionStatus {
+                phase: MissionPhase::Completed,
+                summary: None,
+            },
+        );
+        old.clock(&mut node, 3, vec![0]);
+        assert_eq!(node.ended(), None, "another mission's status ends nothing");
+        let want: Drops = [(protocol::guard::DropReason::ForeignEpoch, 2)].into();
+        assert_eq!(node.dropped(), &want);
+        c.clock(&mut node, 3, vec![0]);
+        let mut out = Vec::new();
+        node.fly_tick(&mut out).unwrap();
+        let step = out.iter().find_map(|e| match &e.body {
+            Body::Telemetry(t) => t.step.clone(),
+            _ => None,
+        });
+        assert_eq!(step.map(|s| s.dropped), Some(want), "its telemetry says so");
+        assert!(
+            out.iter().all(|e| e.header.epoch == 1),
+            "it stamps its mission's epoch"
+        );
     }
 
     #[test]

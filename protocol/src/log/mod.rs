@@ -38,7 +38,7 @@ pub use reader::{LogMessage, LogReader, LogSummary, RawLogMessage, TopicSummary}
 pub use recorder::{Recorder, RecorderHandle, RecorderOptions};
 pub use recover::{RecoverReport, recover};
 pub use replay::{ReplayOptions, ReplaySpeed, ReplayStats, replay};
-pub use writer::{FoxgloveSink, LogOptions, LogStats, LogWriter};
+pub use writer::{EPOCH_KEY, FoxgloveSink, LogOptions, LogStats, LogWriter};
 
 /// MCAP profile of agrifleet logs.
 pub const PROFILE: &str = "agrifleet";

@@ -16,6 +16,9 @@ use crate::error::{Error, Result};
 use crate::msg::{MessageKind, PROTOCOL_VERSION};
 use crate::topic::FleetId;
 
+/// The metadata key of the mission epoch ([`LogOptions::epoch`]).
+pub const EPOCH_KEY: &str = "epoch";
+
 /// How logs are written.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct LogOptions {
@@ -29,6 +32,10 @@ pub struct LogOptions {
     pub compression_threads: u32,
     /// Write the Foxglove channels beside the wire channels. On by default.
     pub foxglove: bool,
+    /// The mission epoch ([`crate::msg::Header::epoch`]) of the process writing the
+    /// log, stored in the metadata (`epoch`, hex) so a reader can tell the mission's
+    /// messages from others that reached the bus. None by default.
+    pub epoch: Option<u64>,
 }
 
 impl Default for LogOptions {
@@ -38,6 +45,7 @@ impl Default for LogOptions {
             compression_level: 0,
             compression_threads: 0,
             foxglove: true,
+            epoch: None,
         }
     }
 }
@@ -132,7 +140,7 @@ impl<W: Write + Seek> LogWriter<W> {
             .disable_seeking(true)
             .create(out)
             .map_err(|e| Error::mcap(&path, e))?;
-        let metadata = BTreeMap::from([
+        let mut metadata = BTreeMap::from([
             ("fleet".to_owned(), fleet.as_str().to_owned()),
             ("protocol_version".to_owned(), PROTOCOL_VERSION.to_string()),
             (
@@ -144,6 +152,9 @@ impl<W: Write + Seek> LogWriter<W> {
                 crate::msg::wall_clock_ns().to_string(),
             ),
         ]);
+        if let Some(e) = options.epoch {
+            metadata.insert(EPOCH_KEY.to_owned(), format!("{e:#x}"));
+        }
         out.write_metadata(&Metadata {
             name: METADATA_NAME.to_owned(),
             metadata,

@@ -24,7 +24,7 @@ use crate::topic::{self, FleetId, Topic};
 
 /// Version of the wire format and message set. Bumped on every incompatible change;
 /// the codec refuses messages of another version with [`Error::VersionMismatch`].
-pub const PROTOCOL_VERSION: u16 = 2;
+pub const PROTOCOL_VERSION: u16 = 3;
 
 /// A point in the field frame, `[x, y]` in metres.
 pub type Point = [f64; 2];
@@ -48,6 +48,11 @@ pub struct Header {
     pub fleet: String,
     /// Sender name: "coordinator", "uav-3", "recorder", ... (see [`crate::topic::sender`]).
     pub sender: String,
+    /// Mission epoch: a random id the coordinator draws when the mission starts and
+    /// stamps on everything it sends; agents stamp the one they took from it. 0 on an
+    /// agent's hellos before it has heard the coordinator. Receivers drop messages
+    /// of another epoch (a replayed log, an earlier mission) ([`crate::guard`]).
+    pub epoch: u64,
     /// Per-sender sequence number, from 0, +1 per message whatever its topic. A gap
     /// means a lost message, a repeat means a restarted sender.
     pub seq: u64,
@@ -455,6 +460,8 @@ pub struct StepDone {
     /// Whether this is the agent's last message of the mission (sent after the final
     /// mission status), so `messages_published` is its final count.
     pub last: bool,
+    /// Messages from the bus this agent dropped so far, by reason ([`crate::guard`]).
+    pub dropped: crate::guard::Drops,
 }
 
 impl Telemetry {
@@ -855,6 +862,8 @@ pub struct MissionSummary {
     pub sim_duration_s: f64,
     /// Wall duration, seconds.
     pub wall_s: f64,
+    /// Messages from the bus the coordinator dropped, by reason ([`crate::guard`]).
+    pub dropped: crate::guard::Drops,
 }
 
 /// Mission phase, and the summary once it ended.
@@ -929,6 +938,7 @@ mod bytes {
 pub struct Stamper {
     fleet: FleetId,
     sender: String,
+    epoch: u64,
     next_seq: u64,
 }
 
@@ -941,8 +951,25 @@ impl Stamper {
         Ok(Stamper {
             fleet: fleet.clone(),
             sender: sender.to_owned(),
+            epoch: 0,
             next_seq: 0,
         })
+    }
+
+    /// The same stamper, stamping `epoch` ([`Header::epoch`]).
+    pub fn with_epoch(mut self, epoch: u64) -> Self {
+        self.epoch = epoch;
+        self
+    }
+
+    /// Stamps `epoch` from the next message on (an agent, once it knows the mission's).
+    pub fn set_epoch(&mut self, epoch: u64) {
+        self.epoch = epoch;
+    }
+
+    /// The epoch stamped (0: none known yet).
+    pub fn epoch(&self) -> u64 {
+        self.epoch
     }
 
     /// The fleet.
@@ -974,12 +1001,15 @@ impl Stamper {
         body: impl Into<Body>,
     ) -> Envelope {
         let seq = self.next_seq;
-        self.next_seq += 1;
+        // Receivers refuse u64::MAX (no sequence number could follow it); a sender
+        // never gets there, but it must not wrap to 0 if it did.
+        self.next_seq = self.next_seq.saturating_add(1);
         Envelope {
             header: Header {
                 protocol_version: PROTOCOL_VERSION,
                 fleet: self.fleet.as_str().to_owned(),
                 sender: self.sender.clone(),
+                epoch: self.epoch,
                 seq,
                 sim_time_s,
                 wall_time_ns,

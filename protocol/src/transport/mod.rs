@@ -478,6 +478,7 @@ pub struct Outbox {
     stamper: crate::msg::Stamper,
     buf: Vec<u8>,
     published: u64,
+    key: Option<crate::auth::FleetKey>,
 }
 
 impl Outbox {
@@ -488,7 +489,14 @@ impl Outbox {
             stamper,
             buf: Vec::new(),
             published: 0,
+            key: None,
         }
+    }
+
+    /// The same outbox, sealing every message with `key` ([`crate::auth`]).
+    pub fn with_key(mut self, key: Option<crate::auth::FleetKey>) -> Self {
+        self.key = key;
+        self
     }
 
     /// Stamps `body` (sequence number, wall time now), encodes it and publishes it on
@@ -507,6 +515,9 @@ impl Outbox {
     pub fn send_envelope(&mut self, envelope: &crate::msg::Envelope) -> Result<()> {
         let topic = envelope.topic()?;
         crate::codec::encode_into(envelope, &mut self.buf)?;
+        if let Some(key) = &self.key {
+            key.seal(&mut self.buf);
+        }
         self.transport.publish(&topic, &self.buf)?;
         self.published += 1;
         Ok(())

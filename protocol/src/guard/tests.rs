@@ -1,0 +1,326 @@
+use super::*;
+use crate::auth::KEY_BYTES;
+use crate::codec;
+use crate::msg::{
+    AgentHello, FlightState, MissionPhase, MissionStatus, Plan, PlanReason, RowSpan, Stamper,
+    Telemetry,
+};
+
+const EPOCH: u64 = 0x5eed_f00d;
+
+fn fleet() -> FleetId {
+    FleetId::new("g").expect("valid")
+}
+
+fn bounds() -> Bounds {
+    Bounds {
+        width: 100,
+        height: 50,
+        cell_size_m: 1.0,
+        uavs: 3,
+    }
+}
+
+fn plan(uav: UavId, version: u64) -> Plan {
+    Plan {
+        plan_version: version,
+        uav,
+        field_version: 1,
+        reason: PlanReason::Initial,
+        route: vec![[1.0, 1.0], [20.0, 1.0]],
+        critical_nodes: vec![0, 1],
+        region: Region::from_cells([[1, 1], [2, 1]]),
+        length_m: 19.0,
+        energy_j: 100.0,
+    }
+}
+
+fn telemetry(uav: UavId) -> Telemetry {
+    Telemetry {
+        uav,
+        position: [5.0, 5.0],
+        altitude_m: 3.0,
+        velocity: [1.0, 0.0],
+        heading_rad: 0.0,
+        battery: 0.9,
+        plan_version: 1,
+        progress_m: 0.0,
+        covered: Region::new(),
+        state: FlightState::Flying,
+        min_clearance_m: 2.0,
+        distance_m: 0.0,
+        energy_j: 0.0,
+        step: None,
+    }
+}
+
+fn wire(env: &Envelope, key: Option<&FleetKey>) -> (String, Vec<u8>) {
+    let mut bytes = codec::encode(env).expect("encodes");
+    if let Some(k) = key {
+        k.seal(&mut bytes);
+    }
+    (env.topic().expect("topic").as_str().to_owned(), bytes)
+}
+
+fn coordinator() -> Stamper {
+    Stamper::new(&fleet(), sender::COORDINATOR)
+        .expect("valid")
+        .with_epoch(EPOCH)
+}
+
+fn uav(u: UavId) -> Stamper {
+    Stamper::new(&fleet(), &sender::uav(u))
+        .expect("valid")
+        .with_epoch(EPOCH)
+}
+
+fn agent_guard(me: UavId) -> Guard {
+    Guard::new(
+        &fleet(),
+        &sender::uav(me),
+        Some(bounds()),
+        None,
+        EpochRule::FromCoordinator,
+    )
+}
+
+fn verdict(g: &mut Guard, env: &Envelope) -> Result<Option<Envelope>, DropReason> {
+    let (topic, bytes) = wire(env, None);
+    g.check(&topic, &bytes).map_err(|(r, _)| r)
+}
+
+#[test]
+fn an_agent_takes_the_coordinators_epoch_and_then_only_it() {
+    let mut g = agent_guard(0);
+    let mut c = coordinator();
+    assert_eq!(g.epoch(), None);
+    let first = c.stamp(0.0, plan(0, 1));
+    assert_eq!(verdict(&mut g, &first), Ok(Some(first.clone())));
+    assert_eq!(g.epoch(), Some(EPOCH));
+    let mut old = Stamper::new(&fleet(), sender::COORDINATOR)
+        .expect("valid")
+        .with_epoch(EPOCH + 1);
+    for _ in 0..5 {
+        old.stamp(0.0, plan(0, 9));
+    }
+    let replayed = old.stamp(0.0, plan(0, 9));
+    assert_eq!(verdict(&mut g, &replayed), Err(DropReason::ForeignEpoch));
+    let status = old.stamp(
+        0.0,
+        MissionStatus {
+            phase: MissionPhase::Completed,
+            summary: None,
+        },
+    );
+    assert_eq!(verdict(&mut g, &status), Err(DropReason::ForeignEpoch));
+    let next = c.stamp(1.0, plan(0, 2));
+    assert!(matches!(verdict(&mut g, &next), Ok(Some(_))));
+}
+
+#[test]
+fn the_coordinator_takes_hellos_before_the_epoch_and_nothing_else_without_it() {
+    let mut g = Guard::new(
+        &fleet(),
+        sender::COORDINATOR,
+        Some(bounds()),
+        None,
+        EpochRule::Own(EPOCH),
+    );
+    let mut fresh = Stamper::new(&fleet(), "uav-1").expect("valid");
+    let hello = fresh.stamp(
+        0.0,
+        AgentHello {
+            uav: 1,
+            pid: 1,
+            host: "h".into(),
+            software_version: "v".into(),
+            position: None,
+        },
+    );
+    assert!(matches!(verdict(&mut g, &hello), Ok(Some(_))));
+    let t = fresh.stamp(0.0, telemetry(1));
+    assert_eq!(verdict(&mut g, &t), Err(DropReason::ForeignEpoch));
+    fresh.set_epoch(EPOCH);
+    let t = fresh.stamp(0.0, telemetry(1));
+    assert!(matches!(verdict(&mut g, &t), Ok(Some(_))));
+}
+
+#[test]
+fn header_fleet_sender_and_body_ids_must_match_the_topic() {
+    let mut g = agent_guard(0);
+    let mut c = coordinator();
+    verdict(&mut g, &c.stamp(0.0, plan(0, 1))).expect("first plan");
+
+    // Another fleet's header on our fleet's topic.
+    let mut foreign = Stamper::new(&FleetId::new("other").expect("valid"), sender::COORDINATOR)
+        .expect("valid")
+        .with_epoch(EPOCH);
+    let env = foreign.stamp(0.0, plan(0, 5));
+    let (_, bytes) = wire(&env, None);
+    let ours = crate::topic::plan(&fleet(), 0);
+    assert_eq!(
+        g.check(ours.as_str(), &bytes).map_err(|(r, _)| r),
+        Err(DropReason::ForeignFleet)
+    );
+
+    // A UAV may not send a plan, nor telemetry in another UAV's name.
+    let mut u1 = uav(1);
+    assert_eq!(
+        verdict(&mut g, &u1.stamp(0.0, plan(0, 7))),
+        Err(DropReason::WrongSender)
+    );
+    assert_eq!(
+        verdict(&mut g, &u1.stamp(0.0, telemetry(2))),
+        Err(DropReason::WrongSender)
+    );
+    // Nor a UAV outside the fleet.
+    assert_eq!(
+        verdict(&mut g, &uav(7).stamp(0.0, telemetry(7))),
+        Err(DropReason::WrongSender)
+    );
+    // A right message on the wrong topic.
+    let env = c.stamp(0.0, plan(1, 2));
+    let (_, bytes) = wire(&env, None);
+    assert_eq!(
+        g.check(ours.as_str(), &bytes).map_err(|(r, _)| r),
+        Err(DropReason::WrongSender)
+    );
+    // Its own messages come back uncounted.
+    let mine = uav(0).stamp(0.0, telemetry(0));
+    assert_eq!(verdict(&mut g, &mine), Ok(None));
+    assert!(g.drops().is_empty(), "check() counts nothing");
+}
+
+#[test]
+fn bodies_outside_the_mission_are_invalid() {
+    let mut g = agent_guard(0);
+    let mut c = coordinator();
+    let mut huge = plan(0, 1);
+    huge.region = Region::from_spans(vec![RowSpan {
+        y: 3,
+        x0: 0,
+        x1: u32::MAX,
+    }]);
+    assert_eq!(
+        verdict(&mut g, &c.stamp(0.0, huge)),
+        Err(DropReason::Invalid)
+    );
+    let mut far = plan(0, 1);
+    far.route.push([1e9, 0.0]);
+    assert_eq!(
+        verdict(&mut g, &c.stamp(0.0, far)),
+        Err(DropReason::Invalid)
+    );
+    let mut bad_node = plan(0, 1);
+    bad_node.critical_nodes = vec![0, 9];
+    assert_eq!(
+        verdict(&mut g, &c.stamp(0.0, bad_node)),
+        Err(DropReason::Invalid)
+    );
+    let mut nan = telemetry(1);
+    nan.position = [f64::NAN, 0.0];
+    assert_eq!(
+        verdict(&mut g, &uav(1).stamp(0.0, nan)),
+        Err(DropReason::Invalid)
+    );
+    assert_eq!(
+        verdict(&mut g, &c.stamp(f64::INFINITY, plan(0, 1))),
+        Err(DropReason::Invalid)
+    );
+    assert!(g.epoch().is_none(), "nothing invalid names the epoch");
+}
+
+#[test]
+fn sequence_numbers_are_taken_once_within_the_window() {
+    let mut g = agent_guard(0);
+    let mut c = coordinator();
+    let first = c.stamp(0.0, plan(0, 1));
+    verdict(&mut g, &first).expect("first");
+    assert_eq!(verdict(&mut g, &first), Err(DropReason::Repeated));
+    // Messages of other topics may overtake each other: 3 before 2 is fine.
+    let m2 = c.stamp(0.0, plan(0, 2));
+    let m3 = c.stamp(0.0, plan(0, 3));
+    assert!(matches!(verdict(&mut g, &m3), Ok(Some(_))));
+    assert!(matches!(verdict(&mut g, &m2), Ok(Some(_))));
+    assert_eq!(verdict(&mut g, &m2), Err(DropReason::Repeated));
+    let mut at = |seq: u64| {
+        let mut e = c.stamp(0.0, plan(0, 4));
+        e.header.seq = seq;
+        verdict(&mut g, &e)
+    };
+    assert_eq!(at(u64::MAX), Err(DropReason::OutOfWindow));
+    assert_eq!(at(3 + SEQ_MAX_JUMP + 1), Err(DropReason::OutOfWindow));
+    assert!(matches!(at(3 + SEQ_WINDOW + 10), Ok(Some(_))));
+    assert_eq!(at(3), Err(DropReason::OutOfWindow), "behind the window");
+    assert!(
+        matches!(at(3 + 20), Ok(Some(_))),
+        "inside the window, not seen"
+    );
+    assert_eq!(at(3 + 20), Err(DropReason::Repeated));
+}
+
+#[test]
+fn a_window_forgets_exactly_what_it_moves_past() {
+    let mut w = SeqWindow::new(5);
+    for s in [6, 8, 9] {
+        w.check(s).expect("ahead");
+        w.take(s);
+    }
+    assert_eq!(w.check(7), Ok(()));
+    assert_eq!(w.check(8), Err(DropReason::Repeated));
+    w.take(9 + SEQ_WINDOW - 1);
+    assert_eq!(w.check(9), Err(DropReason::Repeated), "still inside");
+    assert_eq!(w.check(10), Ok(()), "cleared when the window moved");
+    assert_eq!(w.check(8), Err(DropReason::OutOfWindow));
+}
+
+#[test]
+fn a_sealing_fleet_drops_what_its_key_did_not_seal_before_parsing_it() {
+    let key = FleetKey::from_bytes([3; KEY_BYTES]);
+    let other = FleetKey::from_bytes([4; KEY_BYTES]);
+    let mut g = Guard::new(
+        &fleet(),
+        "uav-0",
+        Some(bounds()),
+        Some(key.clone()),
+        EpochRule::FromCoordinator,
+    );
+    let mut c = coordinator();
+    let env = c.stamp(0.0, plan(0, 1));
+    for bad in [None, Some(&other)] {
+        let (topic, bytes) = wire(&env, bad);
+        assert_eq!(
+            g.check(&topic, &bytes).map_err(|(r, _)| r),
+            Err(DropReason::BadTag)
+        );
+    }
+    assert_eq!(
+        g.check("agrifleet/g/plan/uav-0", &[0xff; 40])
+            .map_err(|(r, _)| r),
+        Err(DropReason::BadTag)
+    );
+    let (topic, bytes) = wire(&env, Some(&key));
+    assert_eq!(g.check(&topic, &bytes).ok(), Some(Some(env.clone())));
+    // A reader without the key still decodes a sealed message.
+    assert_eq!(codec::decode(&bytes).ok(), Some(env));
+}
+
+#[test]
+fn drops_are_counted_by_reason() {
+    let mut g = agent_guard(0);
+    let mut c = coordinator();
+    let env = c.stamp(0.0, plan(0, 1));
+    let (topic, bytes) = wire(&env, None);
+    assert!(g.admit(&topic, &bytes).is_some());
+    assert!(g.admit(&topic, &bytes).is_none());
+    assert!(g.admit(&topic, &bytes).is_none());
+    assert!(g.admit(&topic, b"garbage").is_none());
+    let want: Drops = [(DropReason::Undecodable, 1), (DropReason::Repeated, 2)].into();
+    assert_eq!(g.drops(), &want);
+    assert_eq!(total(g.drops()), 3);
+    assert_eq!(describe(g.drops()), "undecodable 1, repeated 2");
+    assert_eq!(
+        serde_json::to_string(g.drops()).expect("json"),
+        r#"{"undecodable":1,"repeated":2}"#
+    );
+}
