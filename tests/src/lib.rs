@@ -174,14 +174,18 @@ pub fn scratch(name: &str) -> tempfile::TempDir {
         .expect("a temp dir")
 }
 
-/// Fields that depend on wall time or on how often hellos were repeated.
-const TIMING: [&str; 6] = [
+/// Fields that depend on wall time, on how often hellos were repeated, or on what
+/// else reached the bus (messages the processes dropped: repeats after a fault, a
+/// rogue's forgeries).
+const TIMING: [&str; 8] = [
     "wall_s",
     "planning_s",
     "messages_published",
     "messages_logged",
     "transport",
     "log",
+    "dropped",
+    "messages_dropped",
 ];
 
 /// The report as JSON without the fields that depend on timing.
@@ -195,6 +199,7 @@ pub fn outcome(mut report: serde_json::Value) -> serde_json::Value {
         for u in per_uav {
             if let Some(m) = u.as_object_mut() {
                 m.remove("messages_published");
+                m.remove("dropped");
             }
         }
     }
