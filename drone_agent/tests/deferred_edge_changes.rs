@@ -1,6 +1,7 @@
 //! Edge changes reach the D* Lite search only when a plan reuses it (same goal); a
-//! plan with another goal drops them, and past one change per cell the search is
-//! dropped. Whichever way, a plan equals a fresh planner's on the same map.
+//! plan with another goal drops them, past one change per cell the search is dropped,
+//! and changes that invalidate much of its tree restart it. Whichever way, a plan
+//! equals a fresh planner's on the same map.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -62,20 +63,56 @@ fn a_reused_search_plans_what_a_fresh_one_plans() {
     .unwrap();
     let mut changes = vec![block(29, 14, 3, 3, true)];
     p.apply_static(&changes[0]);
-    let (first, s) = p.plan(&query(45.5));
+    let (first, s) = p.plan(&query(FAR_GOAL_X));
     assert!(matches!(first, ReplanOutcome::Planned(_)), "{first:?}");
     assert_eq!(s.fresh_searches, 1);
 
-    // Sensed while the search waits: a wall in its way, then part of it cleared.
-    // Few enough that they stay below one change per cell.
+    // Sensed while the search waits: a wall in its way near the start, then part of
+    // it cleared. Few enough that they stay below one change per cell, and near
+    // enough to the start that little of the tree rests on them.
     let mut fed = 0;
-    for c in [block(37, 13, 1, 3, true), block(37, 13, 1, 1, false)] {
+    for c in [
+        block(X_NEAR_START, 13, 1, 3, true),
+        block(X_NEAR_START, 13, 1, 1, false),
+    ] {
         fed += p.apply_static(&c);
         changes.push(c);
     }
     assert!(fed > 0 && fed <= (W * H) as usize, "{fed} edge changes");
-    let (again, s) = p.plan(&query(45.5));
+    let (again, s) = p.plan(&query(FAR_GOAL_X));
     assert_eq!(s.fresh_searches, 0, "the search is reused");
+    assert!(s.edge_changes > 0);
+    assert_eq!(again, fresh(&changes, &query(FAR_GOAL_X)));
+    assert_ne!(again, first, "the new wall changed the detour");
+}
+
+/// Column of the wall sensed near the start: between the lead (x = 10.5) and the
+/// first block.
+const X_NEAR_START: u32 = 18;
+
+/// A rejoin point far enough that the wall near the start (whose safety cost reaches
+/// 8 cells around it) invalidates little of the search tree.
+const FAR_GOAL_X: f64 = 100.5;
+
+#[test]
+fn a_wall_near_the_goal_restarts_the_search_and_plans_what_a_fresh_one_plans() {
+    let mut p = IdStar::new(
+        Grid::new(W, H, 1.0).unwrap(),
+        params(),
+        EnergyModel::default(),
+    )
+    .unwrap();
+    let mut changes = vec![block(29, 14, 3, 3, true)];
+    p.apply_static(&changes[0]);
+    let (first, _) = p.plan(&query(45.5));
+    // Most of the tree rooted at the goal rests on the cells just before it: the
+    // repair would redo it, a fresh search costs less.
+    for c in [block(37, 13, 1, 3, true), block(37, 13, 1, 1, false)] {
+        p.apply_static(&c);
+        changes.push(c);
+    }
+    let (again, s) = p.plan(&query(45.5));
+    assert_eq!(s.fresh_searches, 1, "the search restarts");
     assert!(s.edge_changes > 0);
     assert_eq!(again, fresh(&changes, &query(45.5)));
     assert_ne!(again, first, "the new wall changed the detour");

@@ -6,8 +6,16 @@
 //! `s` to the goal and `rhs(s)` is its one-step lookahead,
 //! `rhs(s) = min over s' in Succ(s) of c(s, s') + g(s')`. After a batch of edge-cost
 //! changes only the vertices whose `rhs` changes are put back on the queue, and
-//! [`DStarLite::compute_shortest_path`] repairs `g` where it matters for the start: the
-//! search is never started again from scratch on a change.
+//! [`DStarLite::compute_shortest_path`] repairs `g` where it matters for the start.
+//!
+//! A repair is cheap when the change lies near the start, and dearer than a fresh
+//! search when it lies near the goal, the root of the tree: most of the tree then rests
+//! on it and every vertex of that part is raised and settled again.
+//! [`DStarLite::update_or_restart`] (and [`DStarLite::repair`]) counts, from the search
+//! state alone, the vertices the changes invalidate ([`DStarLite::invalidated`]) and
+//! starts afresh when they are more than [`RESTART_SHARE`] of the tree; the fresh
+//! search is then the incremental state for the next change. The choice depends on
+//! nothing but the search state and the changes, so it is deterministic.
 //!
 //! The core is generic over a [`Graph`] (successors and predecessors with costs, and a
 //! heuristic) passed in as a value on every call, so a hand-made graph can test it and
@@ -80,6 +88,13 @@ pub struct DStarStats {
 
 const NOT_QUEUED: u32 = u32::MAX;
 
+/// A vertex reached by [`DStarLite::invalidated`]: how many of its supports still stand.
+#[derive(Clone, Copy, Debug, Default)]
+struct FloodMark {
+    stamp: u32,
+    supports: u32,
+}
+
 /// Per-vertex state; valid only when `stamp` equals the search's generation.
 #[derive(Clone, Copy, Debug)]
 struct Node {
@@ -142,6 +157,25 @@ impl Key {
     }
 }
 
+/// How [`DStarLite::update_or_restart`] took a batch of changes in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Strategy {
+    /// The changes went onto the queue; ComputeShortestPath repairs the tree.
+    Repair,
+    /// They invalidated too much of the tree: the search started afresh on the new
+    /// costs.
+    Restart,
+}
+
+/// Share of the search tree a batch of changes may invalidate before
+/// [`DStarLite::update_or_restart`] starts the search afresh instead of repairing.
+///
+/// Why this much: a repair expands every invalidated vertex twice (once to raise it to
+/// infinity, once to settle it again) and recomputes the lookahead of its predecessors
+/// over all their successors, several times the work a fresh search spends on a
+/// vertex, while a fresh search builds at most the whole tree again.
+pub const RESTART_SHARE: f64 = 0.25;
+
 /// Relative tolerance within which two first key components count as equal in
 /// [`DStarLite::compute_shortest_path`]'s stopping test: 1e-9.
 ///
@@ -191,6 +225,17 @@ pub struct DStarLite {
     goal: usize,
     km: f64,
     stats: DStarStats,
+    /// Vertices with a finite `g`: the search tree rooted at the goal.
+    settled: usize,
+    /// Since the last reset the start has not moved and no edge changed: every key on
+    /// the queue is then current and no vertex was ever raised, so an expansion need
+    /// not update a predecessor whose `rhs` it did not lower (a fresh search is A*).
+    pure: bool,
+    /// Scratch of [`DStarLite::invalidated`], valid where `stamp` equals
+    /// `flood_generation`.
+    flood: Vec<FloodMark>,
+    flood_generation: u32,
+    flood_stack: Vec<usize>,
 }
 
 impl DStarLite {
@@ -206,6 +251,11 @@ impl DStarLite {
             goal,
             km: 0.0,
             stats: DStarStats::default(),
+            settled: 0,
+            pure: true,
+            flood: Vec::new(),
+            flood_generation: 0,
+            flood_stack: Vec::new(),
         };
         d.reset(graph, start, goal);
         d
@@ -229,6 +279,8 @@ impl DStarLite {
         self.goal = goal;
         self.km = 0.0;
         self.stats = DStarStats::default();
+        self.settled = 0;
+        self.pure = true;
         let h = graph.heuristic(start, goal);
         self.node_mut(goal).rhs = 0.0;
         self.insert(goal, Key(h, 0.0));
@@ -311,6 +363,7 @@ impl DStarLite {
             return;
         }
         self.start = new_start;
+        self.pure = false;
         self.km += graph.heuristic(self.last, self.start);
         self.last = self.start;
     }
@@ -336,22 +389,162 @@ impl DStarLite {
             } else if self.node(u).rhs == ch.old_cost + gv {
                 self.recompute_rhs(graph, u);
             }
+            self.pure = false;
             self.update_vertex(graph, u);
         }
     }
 
-    /// [`DStarLite::move_start`], [`DStarLite::update_edges`] and
-    /// [`DStarLite::compute_shortest_path`] in one call; returns the new cost from the
-    /// start, `None` when the goal is unreachable.
+    /// [`DStarLite::move_start`], then either [`DStarLite::update_edges`] or, when the
+    /// changes invalidate more than [`RESTART_SHARE`] of the search tree, a fresh
+    /// search on the new costs (see [`DStarLite::update_or_restart`]), then
+    /// [`DStarLite::compute_shortest_path`]; returns the new cost from the start, `None`
+    /// when the goal is unreachable. Either way the cost and the path are those of a
+    /// fresh search.
     pub fn repair<G: Graph>(
         &mut self,
         graph: &G,
         new_start: usize,
         changes: &[EdgeChange],
     ) -> Option<f64> {
-        self.move_start(graph, new_start);
-        self.update_edges(graph, changes);
+        self.update_or_restart(graph, new_start, changes);
         self.compute_shortest_path(graph)
+    }
+
+    /// Takes in a batch of changed edges the cheaper way, judged from the search state
+    /// alone: moves the start to `new_start`, counts the vertices of the search tree
+    /// the changes invalidate ([`DStarLite::invalidated`]), and feeds the changes to
+    /// the queue ([`DStarLite::update_edges`]) when they are at most
+    /// [`RESTART_SHARE`] of the tree, or else starts the search afresh from
+    /// `new_start` ([`DStarLite::reset`], keeping the counters). Call
+    /// [`DStarLite::compute_shortest_path`] next. `graph` must already hold the new
+    /// costs.
+    ///
+    /// Both ways end, after ComputeShortestPath, on the same cost and path bit for bit
+    /// (see the module docs), so the choice changes only the work done.
+    pub fn update_or_restart<G: Graph>(
+        &mut self,
+        graph: &G,
+        new_start: usize,
+        changes: &[EdgeChange],
+    ) -> Strategy {
+        self.move_start(graph, new_start);
+        let limit = (self.settled as f64 * RESTART_SHARE) as usize;
+        if self.invalidated(graph, changes, limit) <= limit {
+            self.update_edges(graph, changes);
+            return Strategy::Repair;
+        }
+        let stats = DStarStats {
+            edge_changes: self.stats.edge_changes + changes.len(),
+            ..self.stats
+        };
+        let goal = self.goal;
+        self.reset(graph, new_start, goal);
+        self.stats = stats;
+        Strategy::Restart
+    }
+
+    /// Number of settled vertices a repair of `changes` raises, counted up to
+    /// `limit + 1` (then it stops): those whose every least-cost successor (a
+    /// *support*: `c(v, s) + g(s) == rhs(v)`) is lost, because the edge to it got
+    /// dearer or it is raised itself, as far as their keys come before the start's (a
+    /// repair stops at the start's key). A vertex with a second support left keeps
+    /// its cost, as UpdateVertex would find. Reads the state as it is before
+    /// [`DStarLite::update_edges`], with `graph` holding the new costs; edges that got
+    /// cheaper count nothing (their repair expands only vertices that get cheaper, each
+    /// once, as a fresh search would).
+    ///
+    /// Counting is Kahn's: each vertex reached keeps how many of its supports are
+    /// still standing, and is raised when that reaches 0, so the result does not
+    /// depend on the order of the walk.
+    pub fn invalidated<G: Graph>(
+        &mut self,
+        graph: &G,
+        changes: &[EdgeChange],
+        limit: usize,
+    ) -> usize {
+        let n = graph.vertex_count();
+        if self.flood.len() < n {
+            self.flood.resize(n, FloodMark::default());
+        }
+        if self.flood_generation == u32::MAX {
+            self.flood.iter_mut().for_each(|m| m.stamp = 0);
+            self.flood_generation = 0;
+        }
+        self.flood_generation += 1;
+        let mark = self.flood_generation;
+        let (start, goal) = (self.start, self.goal);
+        let s = self.node(start);
+        let start_cost = s.g.min(s.rhs);
+        // The start's first key component, with the tolerance of the stopping test.
+        let bound = start_cost + KEY_TIE_TOLERANCE * start_cost;
+        let (nodes, generation) = (&self.nodes, self.generation);
+        let state = |v: usize| {
+            let x = nodes[v];
+            if x.stamp == generation {
+                (x.g, x.rhs)
+            } else {
+                (f64::INFINITY, f64::INFINITY)
+            }
+        };
+        // A settled vertex the repair may reach, with its lookahead.
+        let reachable = |v: usize| {
+            let (g, rhs) = state(v);
+            (v != goal && g.is_finite() && g + graph.heuristic(start, v) <= bound).then_some(rhs)
+        };
+        let supports = |v: usize, rhs: f64| {
+            let mut k = 0;
+            graph.for_each_successor(v, |s, c| k += u32::from(c + state(s).0 == rhs));
+            k
+        };
+        let flood = &mut self.flood;
+        let raised = &mut self.flood_stack;
+        raised.clear();
+        for ch in changes {
+            let u = ch.from;
+            if ch.new_cost > ch.old_cost
+                && flood[u].stamp != mark
+                && let Some(rhs) = reachable(u)
+                && rhs == ch.old_cost + state(ch.to).0
+            {
+                // Counted on the new costs: the dearer edges support nothing.
+                let k = supports(u, rhs);
+                flood[u] = FloodMark {
+                    stamp: mark,
+                    supports: k,
+                };
+                if k == 0 {
+                    raised.push(u);
+                }
+            }
+        }
+        let mut count = 0;
+        while let Some(w) = raised.pop() {
+            count += 1;
+            if count > limit {
+                break;
+            }
+            let gw = state(w).0;
+            graph.for_each_predecessor(w, |p, c| {
+                let Some(rhs) = reachable(p) else { return };
+                if rhs != c + gw {
+                    return;
+                }
+                let m = &mut flood[p];
+                if m.stamp != mark {
+                    // Reached first now: none of its other supports was raised yet
+                    // (that would have reached it), so w is one of the k standing.
+                    *m = FloodMark {
+                        stamp: mark,
+                        supports: supports(p, rhs),
+                    };
+                }
+                m.supports -= 1;
+                if m.supports == 0 {
+                    raised.push(p);
+                }
+            });
+        }
+        count
     }
 
     fn recompute_rhs<G: Graph>(&mut self, graph: &G, u: usize) {
@@ -399,22 +592,32 @@ impl DStarLite {
                 self.update(u, k_new);
             } else if n.g > n.rhs {
                 self.stats.expanded += 1;
+                if n.g == f64::INFINITY {
+                    self.settled += 1;
+                }
                 let gu = n.rhs;
                 self.node_mut(u).g = gu;
                 self.remove(u);
-                let goal = self.goal;
+                let (goal, pure) = (self.goal, self.pure);
                 graph.for_each_predecessor(u, |p, c| {
+                    let mut lowered = false;
                     if p != goal {
                         let cand = c + gu;
                         let pn = self.node_mut(p);
                         if cand < pn.rhs {
                             pn.rhs = cand;
+                            lowered = true;
                         }
                     }
-                    self.update_vertex(graph, p);
+                    // In a pure search UpdateVertex on an unchanged vertex re-keys it
+                    // to the key it already has: skipped.
+                    if lowered || !pure {
+                        self.update_vertex(graph, p);
+                    }
                 });
             } else {
                 self.stats.expanded += 1;
+                self.settled -= 1;
                 let g_old = n.g;
                 self.node_mut(u).g = f64::INFINITY;
                 let goal = self.goal;
@@ -755,5 +958,144 @@ mod tests {
             last = top.key;
             d.remove(top.vertex as usize);
         }
+    }
+
+    /// A field of `w x h` cells of 1 m with the given obstacle cells, on the
+    /// planner's cost model (eq. 4.1-4.2, octile heuristic).
+    fn field(w: u32, h: u32, obstacles: &[(u32, u32)]) -> crate::idstar::planning_map::PlanningMap {
+        let mut g = field_model::Grid::new(w, h, 1.0).unwrap();
+        for &(x, y) in obstacles {
+            g.set_obstacle(field_model::Cell::new(x, y), true);
+        }
+        crate::idstar::planning_map::PlanningMap::new(
+            g,
+            &crate::idstar::cost::CostParams::default(),
+            &field_model::energy::EnergyModel::default(),
+            0.0,
+        )
+        .unwrap()
+    }
+
+    /// One vertex as bits: `g`, `rhs`, and its key when queued.
+    type Bits = (u64, u64, Option<(u64, u64)>);
+
+    /// `g`, `rhs` and queue key of every vertex, as bits.
+    fn state(d: &DStarLite, n: usize) -> Vec<Bits> {
+        (0..n)
+            .map(|v| {
+                let x = d.node(v);
+                let key = (x.heap_pos != NOT_QUEUED).then(|| {
+                    let k = d.heap[x.heap_pos as usize].key;
+                    (k.0.to_bits(), k.1.to_bits())
+                });
+                (x.g.to_bits(), x.rhs.to_bits(), key)
+            })
+            .collect()
+    }
+
+    /// The shortcut of a pure search (no UpdateVertex on a predecessor whose `rhs` it
+    /// did not lower) leaves every `g`, `rhs` and key as the general loop does.
+    #[test]
+    fn a_pure_search_ends_in_the_state_of_the_general_loop() {
+        let obstacles: Vec<(u32, u32)> = (0..40u32)
+            .map(|i| ((i * 7 + 3) % 30, (i * 11 + 5) % 20))
+            .collect();
+        let map = field(30, 20, &obstacles);
+        let cost = map.cost();
+        let (start, goal) = (2 * 30 + 1, 17 * 30 + 28);
+        let mut pure = DStarLite::new(cost, start, goal);
+        let mut general = DStarLite::new(cost, start, goal);
+        general.pure = false;
+        assert_eq!(
+            pure.compute_shortest_path(cost).map(f64::to_bits),
+            general.compute_shortest_path(cost).map(f64::to_bits)
+        );
+        assert_eq!(state(&pure, 600), state(&general, 600));
+        assert_eq!(pure.settled, general.settled);
+        assert_eq!(pure.path(cost), general.path(cost));
+    }
+
+    /// Beside a straight open corridor the tree rooted at the goal is a fan: a cell
+    /// blocked next to the start invalidates a few vertices, one next to the goal most
+    /// of the tree. Either way the cost and path are a fresh search's.
+    #[test]
+    fn a_change_near_the_start_is_repaired_and_one_near_the_goal_restarts() {
+        let (w, h) = (60u32, 9u32);
+        let (start, goal) = (4 * 60 + 2, 4 * 60 + 57);
+        for (cell, want) in [((5, 4), Strategy::Repair), ((54, 4), Strategy::Restart)] {
+            let mut map = field(w, h, &[]);
+            let mut d = DStarLite::new(map.cost(), start, goal);
+            d.compute_shortest_path(map.cost());
+            let changes = map.apply_static(&[(field_model::Cell::new(cell.0, cell.1), true)]);
+            let mut other = d.clone();
+            assert_eq!(d.update_or_restart(map.cost(), start, &changes), want);
+            let got = d.compute_shortest_path(map.cost());
+            // The strategy not taken, for comparison.
+            match want {
+                Strategy::Repair => other.reset(map.cost(), start, goal),
+                Strategy::Restart => other.update_edges(map.cost(), &changes),
+            }
+            let via_other = other.compute_shortest_path(map.cost());
+            let mut fresh = DStarLite::new(map.cost(), start, goal);
+            let want_cost = fresh.compute_shortest_path(map.cost());
+            assert_eq!(got.map(f64::to_bits), want_cost.map(f64::to_bits));
+            assert_eq!(via_other.map(f64::to_bits), want_cost.map(f64::to_bits));
+            assert_eq!(d.path(map.cost()), fresh.path(map.cost()));
+            assert_eq!(other.path(map.cost()), fresh.path(map.cost()));
+        }
+    }
+
+    /// On a chain `0 -> 1 -> ... -> 9` (the goal) with a dear bypass `0 -> 9` and a
+    /// second way `2 -> 10 -> 3` as cheap as `2 -> 3`: making `k -> k + 1` dearer
+    /// raises `0..=k` (and 10 when `k >= 3`), except where the second way still
+    /// holds (`2 -> 3`); edges
+    /// that got cheaper or that no path rested on raise nothing; the count stops
+    /// past the limit.
+    #[test]
+    fn invalidated_counts_the_vertices_a_repair_raises() {
+        let mut edges: Vec<(usize, usize, f64)> = (0..9).map(|k| (k, k + 1, 1.0)).collect();
+        edges.extend([(0, 9, 100.0), (2, 10, 0.5), (10, 3, 0.5)]);
+        let graph = Edges { n: 11, edges };
+        let mut d = DStarLite::new(&graph, 0, 9);
+        assert_eq!(d.compute_shortest_path(&graph), Some(9.0));
+        // The graph with `from -> to` at `new_cost`, and that change.
+        let changed = |from: usize, to: usize, new_cost: f64| {
+            let mut g = Edges {
+                n: graph.n,
+                edges: graph.edges.clone(),
+            };
+            let e = g
+                .edges
+                .iter_mut()
+                .find(|e| (e.0, e.1) == (from, to))
+                .unwrap();
+            let old_cost = std::mem::replace(&mut e.2, new_cost);
+            let ch = EdgeChange {
+                from,
+                to,
+                old_cost,
+                new_cost,
+            };
+            (g, ch)
+        };
+        let (g, ch) = changed(8, 9, 5.0);
+        assert_eq!(d.invalidated(&g, &[ch], 100), 10, "0..=8 and 10");
+        assert_eq!(d.invalidated(&g, &[ch], 4), 5, "stops past the limit");
+        let (g, ch) = changed(4, 5, 5.0);
+        assert_eq!(d.invalidated(&g, &[ch], 100), 6, "0..=4 and 10");
+        let (g, ch) = changed(2, 3, 5.0);
+        assert_eq!(d.invalidated(&g, &[ch], 100), 0, "2 -> 10 -> 3 still holds");
+        let (g, ch) = changed(8, 9, 0.5);
+        assert_eq!(d.invalidated(&g, &[ch], 100), 0, "cheaper");
+        let (g, ch) = changed(0, 9, 200.0);
+        assert_eq!(d.invalidated(&g, &[ch], 100), 0, "nothing rested on it");
+        // Whatever was counted, the repair then raises exactly that many vertices:
+        // each raised vertex is expanded twice, once raised and once settled again.
+        let (g, ch) = changed(4, 5, 5.0);
+        let raised = d.invalidated(&g, &[ch], 100);
+        d.take_stats();
+        d.update_edges(&g, &[ch]);
+        assert_eq!(d.compute_shortest_path(&g), Some(9.0 + 4.0));
+        assert_eq!(d.stats().expanded, 2 * raised);
     }
 }

@@ -33,7 +33,7 @@ pub mod smoothing;
 use crate::error::{AgentError, non_negative, positive};
 use collision::{CollisionFailure, CollisionParams, CollisionSummary};
 use cost::CostParams;
-use dstar_lite::{DStarLite, DStarStats, EdgeChange, Graph};
+use dstar_lite::{DStarLite, DStarStats, EdgeChange, Graph, Strategy};
 use field_model::energy::EnergyModel;
 use field_model::geometry::{Point, Vector, supercover};
 use field_model::{Cell, Grid};
@@ -262,7 +262,9 @@ pub enum ReplanOutcome {
 pub struct ReplanStats {
     /// D* Lite counters.
     pub dstar: DStarStats,
-    /// Whether the search was reset for a new goal (a fresh search).
+    /// Fresh searches: the search reset for a new goal, or restarted because the
+    /// changes invalidated too much of its tree
+    /// ([`DStarLite::update_or_restart`]).
     pub fresh_searches: usize,
     /// Edge changes fed to D* Lite since the previous call.
     pub edge_changes: usize,
@@ -517,8 +519,10 @@ impl IdStar {
             let cost = self.map.cost();
             match self.dstar.as_mut() {
                 Some(d) if d.goal() == goal => {
-                    d.move_start(cost, start);
-                    d.update_edges(cost, &std::mem::take(&mut self.deferred));
+                    let changes = std::mem::take(&mut self.deferred);
+                    if d.update_or_restart(cost, start, &changes) == Strategy::Restart {
+                        stats.fresh_searches += 1;
+                    }
                 }
                 Some(d) => {
                     self.deferred.clear();
@@ -564,8 +568,11 @@ impl IdStar {
                             _ => Vec::new(),
                         };
                         let no_change = changes.is_empty();
-                        if let Some(d) = self.dstar.as_mut() {
-                            d.update_edges(self.map.cost(), &changes);
+                        if let Some(d) = self.dstar.as_mut()
+                            && d.update_or_restart(self.map.cost(), start, &changes)
+                                == Strategy::Restart
+                        {
+                            stats.fresh_searches += 1;
                         }
                         last_failure = Some(failure);
                         if no_change {
