@@ -20,8 +20,10 @@
 //! The core is generic over a [`Graph`] (successors and predecessors with costs, and a
 //! heuristic) passed in as a value on every call, so a hand-made graph can test it and
 //! the grid cost of eq. 4.1-4.2 ([`super::cost::EnhancedCost`]) can drive it. Memory is
-//! dense: one 24-byte record per vertex (`g`, `rhs`, heap position, generation stamp)
-//! and an indexed binary heap, so a 1000 x 1000 grid costs 24 MB and no hashing.
+//! dense: one 24-byte record per vertex (`g`, `rhs`, generation stamp, whether queued)
+//! and an indexed binary heap whose places are kept apart (4 bytes per vertex), so a
+//! 1000 x 1000 grid costs 28 MB and no hashing (and 8 MB more of scratch once
+//! [`DStarLite::invalidated`] has run).
 //! [`DStarLite::reset`] starts a new search in O(1) by bumping the generation stamp.
 //!
 //! Ties are broken deterministically: the queue orders by key, then by vertex index; a
@@ -86,8 +88,6 @@ pub struct DStarStats {
     pub edge_changes: usize,
 }
 
-const NOT_QUEUED: u32 = u32::MAX;
-
 /// A vertex reached by [`DStarLite::invalidated`]: how many of its supports still stand.
 #[derive(Clone, Copy, Debug, Default)]
 struct FloodMark {
@@ -100,15 +100,16 @@ struct FloodMark {
 struct Node {
     g: f64,
     rhs: f64,
-    heap_pos: u32,
     stamp: u32,
+    /// Whether the vertex is on the queue (its place there is in `DStarLite::place`).
+    queued: bool,
 }
 
 const FRESH: Node = Node {
     g: f64::INFINITY,
     rhs: f64::INFINITY,
-    heap_pos: NOT_QUEUED,
     stamp: 0,
+    queued: false,
 };
 
 /// A D* Lite priority key `[min(g, rhs) + h(s_start, s) + km; min(g, rhs)]`.
@@ -219,6 +220,9 @@ impl Entry {
 pub struct DStarLite {
     nodes: Vec<Node>,
     heap: Vec<Entry>,
+    /// Index in `heap` of each queued vertex (stale for the others): apart from
+    /// `nodes` so that moving entries in the heap touches 4 bytes per vertex, not 24.
+    place: Vec<u32>,
     generation: u32,
     start: usize,
     last: usize,
@@ -245,6 +249,7 @@ impl DStarLite {
         let mut d = Self {
             nodes: Vec::new(),
             heap: Vec::new(),
+            place: Vec::new(),
             generation: 0,
             start,
             last: start,
@@ -267,6 +272,7 @@ impl DStarLite {
         let n = graph.vertex_count();
         if self.nodes.len() < n {
             self.nodes.resize(n, FRESH);
+            self.place.resize(n, 0);
         }
         if self.generation == u32::MAX {
             self.nodes.iter_mut().for_each(|x| x.stamp = 0);
@@ -562,7 +568,7 @@ impl DStarLite {
     fn update_vertex<G: Graph>(&mut self, graph: &G, u: usize) {
         self.stats.vertex_updates += 1;
         let n = self.node(u);
-        let queued = n.heap_pos != NOT_QUEUED;
+        let queued = n.queued;
         if n.g != n.rhs {
             let key = self.calculate_key(graph, u);
             if queued {
@@ -579,14 +585,21 @@ impl DStarLite {
     /// `rhs(start)`, when the goal is reachable, `None` otherwise.
     pub fn compute_shortest_path<G: Graph>(&mut self, graph: &G) -> Option<f64> {
         while let Some(top) = self.heap.first().copied() {
-            let start_key = self.calculate_key(graph, self.start);
+            // CalculateKey(s_start), with h(s_start, s_start) = 0 (a precondition).
             let s = self.node(self.start);
+            let m = s.g.min(s.rhs);
+            let start_key = Key(m + self.km, m);
             if !(top.key.may_precede(&start_key) || s.rhs > s.g) {
                 break;
             }
             let u = top.vertex as usize;
             let k_old = top.key;
-            let k_new = self.calculate_key(graph, u);
+            // A pure search's keys are current.
+            let k_new = if self.pure {
+                k_old
+            } else {
+                self.calculate_key(graph, u)
+            };
             let n = self.node(u);
             if k_old.lt(&k_new) {
                 self.update(u, k_new);
@@ -674,65 +687,66 @@ impl DStarLite {
     }
 
     fn insert(&mut self, v: usize, key: Key) {
-        let pos = self.heap.len();
+        self.node_mut(v).queued = true;
+        let at = self.heap.len();
         self.heap.push(Entry {
             key,
             vertex: v as u32,
         });
-        self.node_mut(v).heap_pos = pos as u32;
-        self.sift_up(pos);
+        self.sift_up(at);
     }
 
     fn update(&mut self, v: usize, key: Key) {
-        let pos = self.node(v).heap_pos as usize;
-        let old = self.heap[pos].key;
-        self.heap[pos].key = key;
+        let at = self.place[v] as usize;
+        let old = self.heap[at].key;
+        self.heap[at].key = key;
         if key.lt(&old) {
-            self.sift_up(pos);
+            self.sift_up(at);
         } else {
-            self.sift_down(pos);
+            self.sift_down(at);
         }
     }
 
     fn remove(&mut self, v: usize) {
-        let pos = self.node(v).heap_pos as usize;
-        self.node_mut(v).heap_pos = NOT_QUEUED;
-        let last = self.heap.len() - 1;
-        if pos != last {
-            self.heap.swap(pos, last);
-            self.heap.pop();
-            let moved = self.heap[pos].vertex as usize;
-            self.node_mut(moved).heap_pos = pos as u32;
-            self.sift_up(pos);
-            let p = self.node(moved).heap_pos as usize;
-            self.sift_down(p);
-        } else {
-            self.heap.pop();
+        self.node_mut(v).queued = false;
+        let at = self.place[v] as usize;
+        let Some(last) = self.heap.pop() else {
+            return;
+        };
+        if at < self.heap.len() {
+            self.heap[at] = last;
+            if at == 0 {
+                self.sift_root_down();
+            } else {
+                self.place[last.vertex as usize] = at as u32;
+                self.sift_up(at);
+                let p = self.place[last.vertex as usize] as usize;
+                self.sift_down(p);
+            }
         }
     }
 
-    fn sift_up(&mut self, mut pos: usize) {
-        let e = self.heap[pos];
-        while pos > 0 {
-            let parent = (pos - 1) / 2;
+    fn sift_up(&mut self, mut at: usize) {
+        let e = self.heap[at];
+        while at > 0 {
+            let parent = (at - 1) / 2;
             if e.before(&self.heap[parent]) {
-                self.heap[pos] = self.heap[parent];
-                let pv = self.heap[pos].vertex as usize;
-                self.node_mut(pv).heap_pos = pos as u32;
-                pos = parent;
+                self.heap[at] = self.heap[parent];
+                self.place[self.heap[at].vertex as usize] = at as u32;
+                at = parent;
             } else {
                 break;
             }
         }
-        self.heap[pos] = e;
-        self.node_mut(e.vertex as usize).heap_pos = pos as u32;
+        self.heap[at] = e;
+        self.place[e.vertex as usize] = at as u32;
     }
 
-    fn sift_down(&mut self, mut pos: usize) {
-        let e = self.heap[pos];
+    fn sift_down(&mut self, mut at: usize) {
+        let e = self.heap[at];
         let n = self.heap.len();
         loop {
-            let l = 2 * pos + 1;
+            let l = 2 * at + 1;
             if l >= n {
                 break;
             }
@@ -743,16 +757,42 @@ impl DStarLite {
                 l
             };
             if self.heap[c].before(&e) {
-                self.heap[pos] = self.heap[c];
-                let cv = self.heap[pos].vertex as usize;
-                self.node_mut(cv).heap_pos = pos as u32;
-                pos = c;
+                self.heap[at] = self.heap[c];
+                self.place[self.heap[at].vertex as usize] = at as u32;
+                at = c;
             } else {
                 break;
             }
         }
-        self.heap[pos] = e;
-        self.node_mut(e.vertex as usize).heap_pos = pos as u32;
+        self.heap[at] = e;
+        self.place[e.vertex as usize] = at as u32;
+    }
+
+    /// Restores the heap after the last entry was moved to the root (taking the top
+    /// off): the hole goes down along the smaller children to a leaf, one comparison
+    /// per level, and the entry rises from there (it came from the bottom, so it
+    /// rarely rises far).
+    fn sift_root_down(&mut self) {
+        let e = self.heap[0];
+        let n = self.heap.len();
+        let mut at = 0;
+        loop {
+            let l = 2 * at + 1;
+            if l >= n {
+                break;
+            }
+            let r = l + 1;
+            let c = if r < n && self.heap[r].before(&self.heap[l]) {
+                r
+            } else {
+                l
+            };
+            self.heap[at] = self.heap[c];
+            self.place[self.heap[at].vertex as usize] = at as u32;
+            at = c;
+        }
+        self.heap[at] = e;
+        self.sift_up(at);
     }
 }
 
@@ -948,8 +988,13 @@ mod tests {
             d.remove(v);
         }
         for v in (1..64).step_by(5) {
-            if d.node(v).heap_pos != NOT_QUEUED {
+            if d.node(v).queued {
                 d.update(v, Key(v as f64 * 0.5, 0.0));
+            }
+        }
+        for v in 0..64 {
+            if d.node(v).queued {
+                assert_eq!(d.heap[d.place[v] as usize].vertex as usize, v);
             }
         }
         let mut last = Key(f64::NEG_INFINITY, 0.0);
@@ -984,8 +1029,8 @@ mod tests {
         (0..n)
             .map(|v| {
                 let x = d.node(v);
-                let key = (x.heap_pos != NOT_QUEUED).then(|| {
-                    let k = d.heap[x.heap_pos as usize].key;
+                let key = x.queued.then(|| {
+                    let k = d.heap[d.place[v] as usize].key;
                     (k.0.to_bits(), k.1.to_bits())
                 });
                 (x.g.to_bits(), x.rhs.to_bits(), key)
