@@ -6,14 +6,17 @@
 //! sheds). A UAV flies the D* Lite path from near one corner to near the opposite one;
 //! at each event it has advanced `advance_cells` along its path and senses a new
 //! obstacle blob `ahead_cells` ahead of it, on its path. Timed per event: D* Lite's
-//! repair (start moved with `km`, the changed edges, ComputeShortestPath, and the path
-//! extraction) and field_model's A* from the UAV to the goal on the updated map (its
-//! workspace reused, as a replanner would). The map update itself (distance field and
-//! cell costs), common to both, is timed apart. After every event the two path costs
-//! must be equal.
+//! repair ([`DStarLite::repair`]: start moved with `km`, the count that chooses between
+//! repairing and restarting, the changed edges or the restart, ComputeShortestPath,
+//! and the path extraction) and field_model's A* from the UAV to the goal on the
+//! updated map (its workspace reused, as a replanner would). The map update itself
+//! (distance field and cell costs), common to both, is timed apart. After every event
+//! the two path costs must be equal.
 //!
 //! The bad case is reported too: blobs sensed near the goal while the UAV is far away,
-//! where D* Lite's backward search must redo most of its tree and has no advantage.
+//! where a repair of D* Lite's backward search would redo most of its tree, so
+//! [`DStarLite::repair`] restarts it instead and the row compares a fresh D* Lite
+//! search (and the count before it) with A*.
 //!
 //! This module reads the wall clock (it measures) and draws seeded random numbers
 //! (`ChaCha8Rng`, for the field and the blobs); nothing else in the crate does either.

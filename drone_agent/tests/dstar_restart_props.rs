@@ -127,7 +127,10 @@ proptest! {
                     "event {}: D* Lite {} vs A* {}", i, c, a.cost
                 ),
                 (None, None) => {}
-                (c, a) => prop_assert!(false, "event {}: D* Lite {:?}, A* {:?}", i, c, a.map(|p| p.cost)),
+                (c, a) => prop_assert!(
+                    false,
+                    "event {}: D* Lite {:?}, A* {:?}", i, c, a.map(|p| p.cost)
+                ),
             }
         }
     }
