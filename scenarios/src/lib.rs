@@ -73,7 +73,10 @@ pub use config::{
 };
 pub use error::{GeoJsonFault, ScenarioError};
 pub use geojson_field::{GeoFeature, GeoFeatureKind, GeoField};
-pub use resolve::{MAX_CELL_SIZE_M, MAX_CELLS, MAX_FOOTPRINT_WORK, MAX_RASTER_WORK, MAX_UAVS};
+pub use resolve::{
+    MAX_CELL_SIZE_M, MAX_CELLS, MAX_FOOTPRINT_WORK, MAX_RASTER_WORK, MAX_UAVS, MIN_SWATH_CELLS,
+    MIN_TURN_DEG,
+};
 pub use scenario::{Event, MAX_FILE_BYTES, Obstacle, Scenario, Zone, ZoneKind};
 pub use shipped::{DEFAULT_SCENARIO, ShippedScenario, default_scenario, find_shipped, shipped};
 pub use summary::{EventCount, Summary};

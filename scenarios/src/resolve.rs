@@ -37,6 +37,15 @@ pub const MAX_UAVS: usize = 1_000;
 /// cell tests (bounding-box cells, times the vertex count for polygons): about a
 /// second. Beyond it loading would seem to hang; use fewer points or larger cells.
 pub const MAX_RASTER_WORK: u64 = 400_000_000;
+/// Smallest `fleet.max_turn_deg`, degrees. The planner flies a corner the limit
+/// forbids as an arc of chords of at most the limit each, of radius one cell over the
+/// limit in radians: below a degree a turn takes hundreds of chords and its radius
+/// passes 57 cells, and the work has no bound as the limit goes to 0.
+pub const MIN_TURN_DEG: f64 = 1.0;
+/// Narrowest `fleet.swath_width_m`, in cells. Passes are laid one swath width apart
+/// and coverage is counted per cell, so passes closer than half a cell fly every cell
+/// more than twice; the planning work grows as the inverse of the swath.
+pub const MIN_SWATH_CELLS: f64 = 0.5;
 /// Most work rasterising one equipment footprint may take (it is redone at every
 /// simulation step), in cell tests.
 pub const MAX_FOOTPRINT_WORK: u64 = 100_000;
@@ -591,13 +600,26 @@ fn resolve_fleet(
         src,
         "fleet.max_turn_deg",
         max_turn,
-        max_turn > 0.0 && max_turn < 180.0,
-        "must be an angle in degrees strictly between 0 and 180",
+        (MIN_TURN_DEG..180.0).contains(&max_turn),
+        &format!(
+            "must be an angle in degrees of at least {MIN_TURN_DEG} and below 180 (the planner flies a turn as chords of at most this angle each)"
+        ),
     )?;
     let sensor = f.sensor_radius_m.unwrap_or(20.0);
     positive(src, "fleet.sensor_radius_m", sensor)?;
     let swath = f.swath_width_m.unwrap_or(10.0);
     positive(src, "fleet.swath_width_m", swath)?;
+    let min_swath = MIN_SWATH_CELLS * field.cell_size_m;
+    check(
+        src,
+        "fleet.swath_width_m",
+        swath,
+        swath >= min_swath,
+        &format!(
+            "must be at least {min_swath} m, half a {} m cell (coverage is counted per cell, and the planner lays one pass per swath width)",
+            field.cell_size_m
+        ),
+    )?;
     if swath > 2.0 * sensor {
         return Err(src.invalid(
             "fleet.swath_width_m",
@@ -826,10 +848,13 @@ fn resolve_equipment(
             ));
         }
         let key = format!("{prefix}.route");
-        if e.route.len() < 2 {
+        if e.route.len() < 2 || e.route.len() > MAX_POLYGON_POINTS {
             return Err(src.invalid(
                 key,
-                format!("needs at least 2 points [x, y], got {}", e.route.len()),
+                format!(
+                    "needs 2 to {MAX_POLYGON_POINTS} points [x, y], got {}",
+                    e.route.len()
+                ),
             ));
         }
         let mut route = Vec::with_capacity(e.route.len());
@@ -1231,6 +1256,7 @@ fn check_raster_budget(
     for (i, o) in obstructions.iter().enumerate() {
         add(format!("obstructions[{i}]"), &o.event.shape)?;
     }
+    let mut sweep: u64 = 0;
     for (i, e) in equipment.iter().enumerate() {
         let work = raster_work(&e.event.footprint, None, cell);
         if work > MAX_FOOTPRINT_WORK {
@@ -1241,6 +1267,31 @@ fn check_raster_budget(
                 ),
             ));
         }
+        if e.known {
+            sweep = sweep.saturating_add(sweep_positions(&e.event, cell).saturating_mul(work));
+            if sweep > MAX_RASTER_WORK {
+                return Err(src.invalid(
+                    format!("equipment[{i}].route"),
+                    format!(
+                        "the coordinator sweeps known footprints along their routes every half cell, and up to here that takes over {MAX_RASTER_WORK} cell tests; use a shorter route, a smaller footprint or larger cells"
+                    ),
+                ));
+            }
+        }
     }
     Ok(())
+}
+
+/// Footprint positions the coordinator's uncertainty map rasterises along a known
+/// equipment's route: every half cell along each leg, both ends included (and the leg
+/// back to the first point for a loop).
+fn sweep_positions(e: &Equipment, cell: f64) -> u64 {
+    let step = cell / 2.0;
+    let closing = match (e.repeat, e.route.first(), e.route.last()) {
+        (Repeat::Loop, Some(&first), Some(&last)) => Some([last, first]),
+        _ => None,
+    };
+    let legs = e.route.windows(2).map(|w| [w[0], w[1]]).chain(closing);
+    legs.map(|[a, b]| ((b - a).norm() / step).ceil().max(1.0) as u64 + 1)
+        .fold(0, u64::saturating_add)
 }

@@ -1,0 +1,119 @@
+//! The values of `scripts/hostile-scenarios.py` that once made `agrifleet plan` run
+//! without a bound are refused at load time, naming the file and the key.
+
+use scenarios::{Scenario, find_shipped};
+
+/// The harness's hostile numbers, as written into the file.
+const HOSTILE: [&str; 12] = [
+    "0",
+    "-1",
+    "1e-12",
+    "1e-300",
+    "1e12",
+    "1e300",
+    "nan",
+    "inf",
+    "-inf",
+    "1000000000000",
+    "4294967295",
+    "9223372036854775807",
+];
+
+/// `text` with the value of the first line starting `key = ` replaced by `value`.
+fn with_value(text: &str, key: &str, value: &str) -> String {
+    let prefix = format!("{key} = ");
+    let mut done = false;
+    let lines: Vec<String> = text
+        .lines()
+        .map(|l| match l.strip_prefix(&prefix) {
+            Some(_) if !done => {
+                done = true;
+                format!("{prefix}{value}")
+            }
+            _ => l.to_string(),
+        })
+        .collect();
+    assert!(done, "no line `{prefix}...`");
+    lines.join("\n")
+}
+
+fn assert_refused(shipped: &str, table_key: &str, line_key: &str, value: &str) {
+    let s = find_shipped(shipped).expect("a shipped scenario");
+    let text = with_value(s.text, line_key, value);
+    let err = match Scenario::parse(&text, s.file_name) {
+        Ok(_) => panic!("{}: {table_key} = {value} loaded", s.file_name),
+        Err(e) => e,
+    };
+    let msg = err.to_string();
+    assert_eq!(err.key(), Some(table_key), "{table_key} = {value}: {msg}");
+    assert_eq!(err.file(), s.file_name, "{msg}");
+    assert!(
+        msg.starts_with(&format!("{}:", s.file_name)) && msg.contains(&format!("key {table_key}:")),
+        "{msg}"
+    );
+    assert!(err.line().is_some(), "{msg}");
+}
+
+#[test]
+fn every_hostile_swath_width_is_refused() {
+    for file in ["02_small_orchard", "05_large_farm_16_uavs"] {
+        for v in HOSTILE {
+            assert_refused(file, "fleet.swath_width_m", "swath_width_m", v);
+        }
+    }
+}
+
+#[test]
+fn every_hostile_turn_limit_is_refused() {
+    for file in ["02_small_orchard", "04_paper_experiment"] {
+        for v in HOSTILE {
+            assert_refused(file, "fleet.max_turn_deg", "max_turn_deg", v);
+        }
+    }
+}
+
+#[test]
+fn the_smallest_allowed_values_still_load() {
+    let s = find_shipped("02_small_orchard").expect("shipped");
+    let text = with_value(s.text, "max_turn_deg", &scenarios::MIN_TURN_DEG.to_string());
+    let text = with_value(&text, "swath_width_m", "0.5");
+    let sc = Scenario::parse(&text, s.file_name).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(sc.fleet().max_turn_deg, scenarios::MIN_TURN_DEG);
+    assert_eq!(
+        sc.fleet().swath_width_m,
+        scenarios::MIN_SWATH_CELLS * sc.field().cell_size_m
+    );
+}
+
+#[test]
+fn a_route_of_too_many_points_or_too_long_to_sweep_is_refused() {
+    let s = find_shipped("05_large_farm_16_uavs").expect("shipped");
+    let old = "route = [[1050.0, 1450.0], [1950.0, 1450.0]]";
+    let footprint = "footprint = { shape = \"circle\", radius = 6.0 }";
+    assert!(
+        s.text.contains(old) && s.text.contains(footprint),
+        "the sprayer"
+    );
+    let there_and_back = |n: usize| {
+        let points: Vec<&str> = (0..n)
+            .map(|k| ["[1050.0, 1450.0]", "[1950.0, 1450.0]"][k % 2])
+            .collect();
+        format!("route = [{}]", points.join(", "))
+    };
+    let too_many = s.text.replace(old, &there_and_back(100_000));
+    // A 100 m footprint swept 100 times across the field.
+    let too_long = s.text.replace(old, &there_and_back(100)).replace(
+        footprint,
+        "footprint = { shape = \"circle\", radius = 100.0 }",
+    );
+    for (text, says) in [(too_many, "2 to 2000 points"), (too_long, "sweeps")] {
+        let err = Scenario::parse(&text, s.file_name).expect_err("refused");
+        let msg = err.to_string();
+        assert_eq!(err.key(), Some("equipment[2].route"), "{msg}");
+        assert!(
+            msg.starts_with(s.file_name) && err.line().is_some(),
+            "{msg}"
+        );
+        assert!(msg.contains(says), "{msg}");
+    }
+}
