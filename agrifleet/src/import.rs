@@ -373,6 +373,14 @@ pub fn run(args: &ImportArgs) -> Result<ExitCode> {
     if !(cell.is_finite() && cell > 0.0) {
         bail!("--cell-size-m must be a positive number of metres, got {cell}");
     }
+    // What `check` would refuse in the written file, refused before writing it.
+    let min_swath = scenarios::MIN_SWATH_CELLS * cell;
+    if !(args.swath_m.is_finite() && args.swath_m >= min_swath) {
+        bail!(
+            "--swath-m {} is under half a cell: with --cell-size-m {cell} it must be at least {min_swath} m",
+            args.swath_m
+        );
+    }
     let field = GeoField::read(&args.geojson)?;
     let name = args
         .geojson

@@ -76,11 +76,13 @@ impl FleetPlanInput {
             }
         }
         let max_turn_rad = fleet.max_turn_rad();
-        if !(max_turn_rad.is_finite() && max_turn_rad > 0.0) {
+        // The loader already refuses what is outside [MIN_TURN_DEG, 180); a scenario
+        // built in code is checked the same way here.
+        if !(scenarios::MIN_TURN_DEG..180.0).contains(&fleet.max_turn_deg) {
             return Err(PlanError::InvalidParameter {
                 name: "fleet.max_turn_deg",
                 value: fleet.max_turn_deg,
-                why: "must be in (0, 180) degrees",
+                why: "must be in [1, 180) degrees (scenarios::MIN_TURN_DEG)",
             });
         }
         let planner = s.planner();
