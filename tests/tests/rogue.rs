@@ -302,6 +302,17 @@ fn assert_counted(who: &str, drops: &serde_json::Value, reasons: &[&str]) {
     }
 }
 
+/// What the plain-bus rogue's forgeries and the replay make every receiver drop.
+const PLAIN_REASONS: &[&str] = &[
+    "foreign_fleet",
+    "wrong_sender",
+    "foreign_epoch",
+    "invalid",
+    "out_of_window",
+    "undecodable",
+    "repeated",
+];
+
 #[test]
 fn forgeries_and_a_replayed_log_change_nothing_over_plain_zenoh() {
     let dir = scratch("rogue-zenoh");
@@ -385,33 +396,9 @@ fn forgeries_and_a_replayed_log_change_nothing_over_plain_zenoh() {
 
     assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
     let r = report(dir.path());
-    assert_counted(
-        "the coordinator",
-        &r["dropped"],
-        &[
-            "foreign_fleet",
-            "wrong_sender",
-            "foreign_epoch",
-            "invalid",
-            "out_of_window",
-            "undecodable",
-            "repeated",
-        ],
-    );
+    assert_counted("the coordinator", &r["dropped"], PLAIN_REASONS);
     let uav0 = &r["per_uav"][0]["dropped"];
-    assert_counted(
-        "uav-0",
-        uav0,
-        &[
-            "foreign_fleet",
-            "wrong_sender",
-            "foreign_epoch",
-            "invalid",
-            "out_of_window",
-            "undecodable",
-            "repeated",
-        ],
-    );
+    assert_counted("uav-0", uav0, PLAIN_REASONS);
     // inspect shows the same counts and sets the foreign messages of the log aside.
     let out = run(
         dir.path(),
