@@ -9,7 +9,9 @@
 //!   the EGA against its own random walks and a plain GA ([`coordinator::bench`]);
 //! - `bench table51`: the paper's Table 5.1 with all twelve rows
 //!   ([`baselines::run_table`]); the EGA, ID* and EGA+ID* rows are wired here;
-//! - `bench latency F.mcap`: the sensed -> applied latency of a flight log.
+//! - `bench latency F.mcap`: the sensed -> applied latency of a flight log;
+//! - `bench fuzz`: every message handler fed generated and mutated messages
+//!   ([`crate::fuzz`]).
 //!
 //! Each prints a table, or JSON with `--json` (the same figures plus `command` and
 //! `machine`), and `--out FILE` writes that text to a file too.
@@ -57,6 +59,9 @@ pub enum BenchWhat {
     Table51(Table51Args),
     /// The sensed -> applied latency of obstacle reports in a flight log.
     Latency(LatencyArgs),
+    /// Generated and mutated messages to every message handler of the coordinator
+    /// and the agent: panics, hangs, handling time; exits non-zero on a panic or hang.
+    Fuzz(crate::fuzz::FuzzArgs),
 }
 
 /// Where and how a bench prints.
@@ -226,7 +231,7 @@ fn machine_line() -> String {
 
 /// Prints `table` (or `json` with `--json`) headed by the command line, and writes
 /// the same text to `--out`.
-fn emit(out: &OutputArgs, table: &str, mut json: Value) -> Result<()> {
+pub(crate) fn emit(out: &OutputArgs, table: &str, mut json: Value) -> Result<()> {
     let text = if out.json {
         if let Value::Object(m) = &mut json {
             m.insert("command".into(), Value::String(command_line()));
@@ -251,6 +256,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
         BenchWhat::Plan(a) => plan(a),
         BenchWhat::Table51(a) => table51(a),
         BenchWhat::Latency(a) => latency(a),
+        BenchWhat::Fuzz(a) => crate::fuzz::run(a),
     }
 }
 
