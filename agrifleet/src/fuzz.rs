@@ -609,7 +609,11 @@ impl World {
             }
             _ => {}
         }
-        self.hand_to_node(out)?;
+        if !out.is_empty() {
+            rec.step(index, "agent.accept(the mission's output)", || {
+                self.hand_to_node(out)
+            });
+        }
         if self.mission.is_over() {
             let mission = &mut self.mission;
             let mut out = Vec::new();
