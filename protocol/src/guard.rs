@@ -206,6 +206,13 @@ impl Bounds {
             Body::Plan(p) => {
                 self.uav("plan for", p.uav)?;
                 self.region("plan region", &p.region)?;
+                // A route visits each cell a few times at most (swaths, turns and
+                // transitions), so four points per cell is more than any plan holds;
+                // an agent samples every point it is given.
+                let max_points = usize::try_from(cells.saturating_mul(4))
+                    .unwrap_or(usize::MAX)
+                    .saturating_add(1024);
+                self.list("route", p.route.len(), max_points)?;
                 p.route
                     .iter()
                     .try_for_each(|&q| self.point("route point", q))?;

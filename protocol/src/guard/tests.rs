@@ -211,6 +211,13 @@ fn bodies_outside_the_mission_are_invalid() {
         verdict(&mut g, &c.stamp(0.0, far)),
         Err(DropReason::Invalid)
     );
+    let mut long = plan(0, 1);
+    long.route = vec![[1.0, 1.0]; 4 * 100 * 50 + 1025];
+    long.critical_nodes = vec![0];
+    assert_eq!(
+        verdict(&mut g, &c.stamp(0.0, long)),
+        Err(DropReason::Invalid)
+    );
     let mut bad_node = plan(0, 1);
     bad_node.critical_nodes = vec![0, 9];
     assert_eq!(
