@@ -53,16 +53,22 @@ fn fresh(changes: &[Vec<(Cell, bool)>], q: &DetourQuery) -> ReplanOutcome {
     p.plan(q).0
 }
 
-#[test]
-fn a_reused_search_plans_what_a_fresh_one_plans() {
+/// A planner on the test field with the first block in it, and that change.
+fn planner_with_a_block() -> (IdStar, Vec<Vec<(Cell, bool)>>) {
     let mut p = IdStar::new(
         Grid::new(W, H, 1.0).unwrap(),
         params(),
         EnergyModel::default(),
     )
     .unwrap();
-    let mut changes = vec![block(29, 14, 3, 3, true)];
+    let changes = vec![block(29, 14, 3, 3, true)];
     p.apply_static(&changes[0]);
+    (p, changes)
+}
+
+#[test]
+fn a_reused_search_plans_what_a_fresh_one_plans() {
+    let (mut p, mut changes) = planner_with_a_block();
     let (first, s) = p.plan(&query(FAR_GOAL_X));
     assert!(matches!(first, ReplanOutcome::Planned(_)), "{first:?}");
     assert_eq!(s.fresh_searches, 1);
@@ -96,14 +102,7 @@ const FAR_GOAL_X: f64 = 100.5;
 
 #[test]
 fn a_wall_near_the_goal_restarts_the_search_and_plans_what_a_fresh_one_plans() {
-    let mut p = IdStar::new(
-        Grid::new(W, H, 1.0).unwrap(),
-        params(),
-        EnergyModel::default(),
-    )
-    .unwrap();
-    let mut changes = vec![block(29, 14, 3, 3, true)];
-    p.apply_static(&changes[0]);
+    let (mut p, mut changes) = planner_with_a_block();
     let (first, _) = p.plan(&query(45.5));
     // Most of the tree rooted at the goal rests on the cells just before it: the
     // repair would redo it, a fresh search costs less.
@@ -120,14 +119,7 @@ fn a_wall_near_the_goal_restarts_the_search_and_plans_what_a_fresh_one_plans() {
 
 #[test]
 fn a_new_goal_drops_the_waiting_changes_and_still_plans_what_a_fresh_one_plans() {
-    let mut p = IdStar::new(
-        Grid::new(W, H, 1.0).unwrap(),
-        params(),
-        EnergyModel::default(),
-    )
-    .unwrap();
-    let mut changes = vec![block(29, 14, 3, 3, true)];
-    p.apply_static(&changes[0]);
+    let (mut p, mut changes) = planner_with_a_block();
     p.plan(&query(45.5));
     let c = block(36, 10, 2, 8, true);
     p.apply_static(&c);
@@ -142,14 +134,7 @@ fn a_new_goal_drops_the_waiting_changes_and_still_plans_what_a_fresh_one_plans()
 
 #[test]
 fn more_changes_than_cells_drop_the_search() {
-    let mut p = IdStar::new(
-        Grid::new(W, H, 1.0).unwrap(),
-        params(),
-        EnergyModel::default(),
-    )
-    .unwrap();
-    let mut changes = vec![block(29, 14, 3, 3, true)];
-    p.apply_static(&changes[0]);
+    let (mut p, mut changes) = planner_with_a_block();
     p.plan(&query(45.5));
     // Rows blocked and freed again and again, far from the route: every round
     // changes the edges around them, and together more edges than the grid has

@@ -742,20 +742,23 @@ impl DStarLite {
         self.place[e.vertex as usize] = at as u32;
     }
 
+    /// The child of `at` that comes first, if `at` has children.
+    fn smaller_child(&self, at: usize) -> Option<usize> {
+        let l = 2 * at + 1;
+        let r = l + 1;
+        let n = self.heap.len();
+        if l >= n {
+            None
+        } else if r < n && self.heap[r].before(&self.heap[l]) {
+            Some(r)
+        } else {
+            Some(l)
+        }
+    }
+
     fn sift_down(&mut self, mut at: usize) {
         let e = self.heap[at];
-        let n = self.heap.len();
-        loop {
-            let l = 2 * at + 1;
-            if l >= n {
-                break;
-            }
-            let r = l + 1;
-            let c = if r < n && self.heap[r].before(&self.heap[l]) {
-                r
-            } else {
-                l
-            };
+        while let Some(c) = self.smaller_child(at) {
             if self.heap[c].before(&e) {
                 self.heap[at] = self.heap[c];
                 self.place[self.heap[at].vertex as usize] = at as u32;
@@ -774,19 +777,8 @@ impl DStarLite {
     /// rarely rises far).
     fn sift_root_down(&mut self) {
         let e = self.heap[0];
-        let n = self.heap.len();
         let mut at = 0;
-        loop {
-            let l = 2 * at + 1;
-            if l >= n {
-                break;
-            }
-            let r = l + 1;
-            let c = if r < n && self.heap[r].before(&self.heap[l]) {
-                r
-            } else {
-                l
-            };
+        while let Some(c) = self.smaller_child(at) {
             self.heap[at] = self.heap[c];
             self.place[self.heap[at].vertex as usize] = at as u32;
             at = c;

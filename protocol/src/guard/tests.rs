@@ -2,8 +2,7 @@ use super::*;
 use crate::auth::KEY_BYTES;
 use crate::codec;
 use crate::msg::{
-    AgentHello, FlightState, MissionPhase, MissionStatus, Plan, PlanReason, RowSpan, Stamper,
-    Telemetry,
+    AgentHello, MissionPhase, MissionStatus, Plan, PlanReason, RowSpan, Stamper, Telemetry,
 };
 
 const EPOCH: u64 = 0x5eed_f00d;
@@ -38,19 +37,8 @@ fn plan(uav: UavId, version: u64) -> Plan {
 fn telemetry(uav: UavId) -> Telemetry {
     Telemetry {
         uav,
-        position: [5.0, 5.0],
-        altitude_m: 3.0,
-        velocity: [1.0, 0.0],
-        heading_rad: 0.0,
-        battery: 0.9,
-        plan_version: 1,
-        progress_m: 0.0,
         covered: Region::new(),
-        state: FlightState::Flying,
-        min_clearance_m: 2.0,
-        distance_m: 0.0,
-        energy_j: 0.0,
-        step: None,
+        ..crate::msg::tests::telemetry()
     }
 }
 

@@ -1029,10 +1029,11 @@ pub fn wall_clock_ns() -> u64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn telemetry() -> Telemetry {
+    /// A plausible telemetry message of uav-2, for tests.
+    pub(crate) fn telemetry() -> Telemetry {
         Telemetry {
             uav: 2,
             position: [10.0, 5.0],
