@@ -6,7 +6,7 @@
 //!
 //! [`harness`] flies a whole fleet in one thread, without a bus.
 
-pub mod harness;
+pub use agrifleet_harness as harness;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
