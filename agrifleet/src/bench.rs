@@ -11,7 +11,9 @@
 //!   ([`baselines::run_table`]); the EGA, ID* and EGA+ID* rows are wired here;
 //! - `bench latency F.mcap`: the sensed -> applied latency of a flight log;
 //! - `bench fuzz`: every message handler fed generated and mutated messages
-//!   ([`crate::fuzz`]).
+//!   ([`crate::fuzz`]);
+//! - `bench safety`: generated fleets flown to their end, their safety targets checked
+//!   ([`crate::sweep`]).
 //!
 //! Each prints a table, or JSON with `--json` (the same figures plus `command` and
 //! `machine`), and `--out FILE` writes that text to a file too.
@@ -62,6 +64,10 @@ pub enum BenchWhat {
     /// Generated and mutated messages to every message handler of the coordinator
     /// and the agent: panics, hangs, handling time; exits non-zero on a panic or hang.
     Fuzz(crate::fuzz::FuzzArgs),
+    /// The safety sweep: generated orchards and open fields with machines driving
+    /// through them, fleets of 3 to 10 UAVs flown to their end in one process; one line
+    /// per fleet and a summary of the targets missed.
+    Safety(crate::sweep::SafetyArgs),
 }
 
 /// Where and how a bench prints.
@@ -218,7 +224,8 @@ fn machine() -> Value {
     })
 }
 
-fn machine_line() -> String {
+/// The machine as one line, under the command line of a printed table.
+pub(crate) fn machine_line() -> String {
     let m = machine();
     format!(
         "{} logical CPUs, {} {}, {} build",
@@ -257,6 +264,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
         BenchWhat::Table51(a) => table51(a),
         BenchWhat::Latency(a) => latency(a),
         BenchWhat::Fuzz(a) => crate::fuzz::run(a),
+        BenchWhat::Safety(a) => crate::sweep::run(a),
     }
 }
 

@@ -56,7 +56,7 @@ pub enum Command {
     /// every recorded planning call and compare the outputs bit for bit.
     Replay(crate::replay::ReplayArgs),
     /// The comparison tables of DESIGN.md section 6 (replan, bus, plan, table51, latency),
-    /// and the message handlers' fuzz.
+    /// the message handlers' fuzz and the safety sweep.
     Bench(crate::bench::BenchArgs),
     /// Write a scenario in local metres from a field drawn as GeoJSON in WGS84 lon/lat
     /// (its boundary, obstacles, hidden obstacles and zones), to edit.

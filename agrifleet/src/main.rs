@@ -11,6 +11,7 @@ mod inspect;
 mod keys;
 mod plan;
 mod replay;
+mod sweep;
 
 use clap::Parser;
 use cli::{Cli, Command};
