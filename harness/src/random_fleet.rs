@@ -550,6 +550,7 @@ fn draw_machine(
             Layout::OpenField => open_field_route(rng, size, half, points),
         };
         if route_is_clear(&machine, size, obstacles) {
+            drive_in(&mut machine, size);
             return machine;
         }
     }
@@ -557,7 +558,33 @@ fn draw_machine(
         Layout::Orchard(rows) => rows.straight_alley(long),
         Layout::OpenField => edge_lane(size, half),
     };
+    drive_in(&mut machine, size);
     machine
+}
+
+/// Starts the route outside the field, the footprint just touching the edge nearest
+/// its first point, so the machine drives in: it comes into view at the edge, as a
+/// tractor does from the lane beside a field, instead of appearing in the field
+/// (perhaps on a UAV) at its start time. A loop still closes at its first point in
+/// the field, then drives out the way it came and in again.
+fn drive_in(machine: &mut Equipment, size: FieldSize) {
+    let Some(&first) = machine.route.first() else {
+        return;
+    };
+    if machine.repeat == Repeat::Loop {
+        machine.route.push(first);
+    }
+    let (lo, hi) = machine.footprint.bbox();
+    let (w, h) = (size.width_m, size.height_m);
+    let outside = [
+        (first.x, Point::new(round2(-hi.x), first.y)),
+        (w - first.x, Point::new(round2(w - lo.x), first.y)),
+        (first.y, Point::new(first.x, round2(-hi.y))),
+        (h - first.y, Point::new(first.x, round2(h - lo.y))),
+    ];
+    if let Some(&(_, p)) = outside.iter().min_by(|a, b| a.0.total_cmp(&b.0)) {
+        machine.route.insert(0, p);
+    }
 }
 
 /// `points` points: in at a random point of a random edge, then anywhere.

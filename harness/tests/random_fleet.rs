@@ -61,19 +61,32 @@ fn every_generated_scenario_loads_and_says_what_the_fleet_is() {
 }
 
 #[test]
-fn machines_stay_inside_the_field_and_off_every_obstacle_cell() {
+fn machines_drive_in_from_outside_and_stay_off_every_obstacle_cell() {
     for seed in SEEDS {
         let s = RandomFleet::generate(seed)
             .scenario()
             .expect("loads (the test above)");
         let (w, h) = (s.field().width_m(), s.field().height_m());
         for e in s.equipment() {
+            // It starts outside, its footprint touching the field's edge.
+            let start = e.event.route[0];
+            let (lo, hi) = e.event.footprint.translated(start.coords).bbox();
+            let tol = 1e-6;
+            let outside = hi.x <= tol || hi.y <= tol || lo.x >= w - tol || lo.y >= h - tol;
+            let touching = hi.x >= -tol && hi.y >= -tol && lo.x <= w + tol && lo.y <= h + tol;
+            assert!(
+                outside && touching,
+                "seed {seed}: {} starts at ({:.2}, {:.2}), not just outside the {w}x{h} m field",
+                e.event.name,
+                start.x,
+                start.y
+            );
             for p in positions(&e.event) {
                 let at = e.event.footprint.translated(p.coords);
                 let (lo, hi) = at.bbox();
                 assert!(
-                    lo.x >= 0.0 && lo.y >= 0.0 && hi.x <= w && hi.y <= h,
-                    "seed {seed}: {} at ({:.2}, {:.2}) reaches outside the {w}x{h} m field",
+                    hi.x >= -tol && hi.y >= -tol && lo.x <= w + tol && lo.y <= h + tol,
+                    "seed {seed}: {} at ({:.2}, {:.2}) leaves the {w}x{h} m field",
                     e.event.name,
                     p.x,
                     p.y

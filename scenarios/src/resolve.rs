@@ -863,11 +863,13 @@ fn resolve_equipment(
             if !finite_xy(xy) {
                 return Err(src.invalid(k, format!("must be finite, got {}", fmt_xy(xy))));
             }
-            if !extent.contains(point(xy)) {
+            // A machine may stand outside, as long as its footprint there still
+            // touches the field: it drives in from a lane or a yard beside it.
+            if !extent.touched_by(point(xy), lo, hi) {
                 return Err(src.invalid(
                     k,
                     format!(
-                        "point {} m is outside the field {}",
+                        "point {} m is outside the field {}, and the footprint there does not reach it",
                         fmt_xy(xy),
                         extent.describe()
                     ),

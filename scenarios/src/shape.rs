@@ -28,6 +28,16 @@ impl Extent {
         p.x >= -t && p.y >= -t && p.x <= self.width_m + t && p.y <= self.height_m + t
     }
 
+    /// Whether the box `p + lo ..= p + hi` (a footprint's bounding box at `p`) touches
+    /// the closed field rectangle.
+    pub fn touched_by(&self, p: Point, lo: Point, hi: Point) -> bool {
+        let t = self.tol();
+        p.x + hi.x >= -t
+            && p.y + hi.y >= -t
+            && p.x + lo.x <= self.width_m + t
+            && p.y + lo.y <= self.height_m + t
+    }
+
     /// Whether a point lies in a cell of the field (the east and north edges are
     /// outside: they belong to no cell).
     pub fn contains_in_cells(&self, p: Point) -> bool {
