@@ -187,6 +187,22 @@ impl WorldInstant<'_> {
         }
     }
 
+    /// Every cell equipment `k` covers at this instant, by row then column: what a
+    /// detector that sees any part of a machine reports (its box), the far side
+    /// included. Predicting only the cells in view would treat a tractor as the one
+    /// row of cells facing the UAV, and an escape could plan through its body.
+    pub fn footprint(&self, k: u32) -> Vec<Cell> {
+        let grid = self.world.grid();
+        let mut cells: Vec<Cell> = self
+            .equipment_cells
+            .iter()
+            .filter(|&&(_, e)| e == k)
+            .map(|&(i, _)| grid.cell(i as usize))
+            .collect();
+        cells.sort_unstable_by_key(|c| (c.y, c.x));
+        cells
+    }
+
     /// Whether cell `index` blocks flight (and sight).
     pub fn is_obstacle(&self, index: usize) -> bool {
         self.truth(index) != CellTruth::Free
@@ -228,7 +244,7 @@ pub struct SeenEquipment {
     pub position: Point,
     /// Velocity, m/s.
     pub velocity: Vector,
-    /// The footprint cells seen.
+    /// Its whole footprint's cells (see [`WorldInstant::footprint`]).
     pub cells: Vec<Cell>,
 }
 
@@ -363,7 +379,7 @@ pub fn sense(
     seen.dedup();
     let mut newly_blocked = Vec::new();
     let mut cleared = Vec::new();
-    let mut moving_seen: Vec<(u32, Cell)> = Vec::new();
+    let mut seen_equipment: Vec<u32> = Vec::new();
     for &i in &seen {
         let i = i as usize;
         let c = grid.cell(i);
@@ -378,27 +394,23 @@ pub fn sense(
                     cleared.push(c);
                 }
             }
-            CellTruth::Moving(k) => moving_seen.push((k, c)),
+            CellTruth::Moving(k) => seen_equipment.push(k),
         }
     }
-    moving_seen.sort_unstable_by_key(|&(k, c)| (k, c.y, c.x));
-    let mut moving: Vec<SeenEquipment> = Vec::new();
-    for (k, c) in moving_seen {
-        let k = k as usize;
-        match moving.last_mut() {
-            Some(m) if m.name == world.world.field.equipment[k].name => m.cells.push(c),
-            _ => {
-                if let Some((p, v)) = world.equipment_state[k] {
-                    moving.push(SeenEquipment {
-                        name: world.world.field.equipment[k].name.clone(),
-                        position: p,
-                        velocity: v,
-                        cells: vec![c],
-                    });
-                }
-            }
-        }
-    }
+    seen_equipment.sort_unstable();
+    seen_equipment.dedup();
+    let moving = seen_equipment
+        .into_iter()
+        .filter_map(|k| {
+            let (position, velocity) = world.equipment_state[k as usize]?;
+            Some(SeenEquipment {
+                name: world.world.field.equipment[k as usize].name.clone(),
+                position,
+                velocity,
+                cells: world.footprint(k),
+            })
+        })
+        .collect();
     SensorReading {
         time_s: world.time_s,
         position,
@@ -501,6 +513,15 @@ mod tests {
         );
         assert_eq!(r.moving.len(), 1);
         assert!((r.moving[0].velocity.x - 2.0).abs() < 1e-12);
+        // The whole 2 m x 2 m body, the cells on its far side from the UAV too.
+        let body = vec![
+            Cell::new(8, 9),
+            Cell::new(9, 9),
+            Cell::new(8, 10),
+            Cell::new(9, 10),
+        ];
+        assert_eq!(r.moving[0].cells, body);
+        assert_eq!(world.at(2.0).footprint(0), body);
         assert!(r.newly_blocked.contains(&Cell::new(20, 3)));
         assert!(
             !r.newly_blocked
