@@ -80,6 +80,33 @@ pub fn threatened(
     })
 }
 
+/// Sampling step of [`wait_clear`], seconds.
+const WAIT_STEP_S: f64 = 0.05;
+
+/// Whether nothing drives over a UAV at `p` between `now_s` and `move_s`, when the
+/// search starts its paths: no obstacle comes within `reach_m` of `p` and closer than
+/// it is now. An obstacle that passed over `p` before then would be behind it, and a
+/// path through where it was would look clear. Nearer than its radius is allowed:
+/// the UAV starts to move at once, and by `move_s` it is ahead of where the search
+/// places it.
+fn wait_clear(
+    obstacles: &[TrackedObstacle],
+    cell_size: f64,
+    p: Point,
+    (now_s, move_s): (f64, f64),
+    reach_m: f64,
+) -> bool {
+    let n = ((move_s - now_s) / WAIT_STEP_S).ceil().max(0.0) as usize;
+    obstacles.iter().all(|ob| {
+        let d_now = predicted_distance(ob, cell_size, p, now_s);
+        (1..=n).all(|k| {
+            let t = (now_s + k as f64 * WAIT_STEP_S).min(move_s);
+            let d = predicted_distance(ob, cell_size, p, t);
+            d >= reach_m || d >= d_now - 1e-9
+        })
+    })
+}
+
 /// The escape path as cell centres from the UAV's position to the first cell that is
 /// safe to hold (the position itself first), or `None` when no such cell lies within
 /// `max_length_m` along a path that stays clear of every obstacle's predicted
@@ -124,6 +151,9 @@ pub fn escape_path(
                 })
         })
     };
+    if !wait_clear(obstacles, s, q.position, (q.now_s, arrival(0.0)), slack) {
+        return None;
+    }
     let holds =
         |p: Point, t: f64| goal_ok(p) && !threatened(obstacles, s, p, t, q.hold_s, q.step_s, slack);
     let passable = |c: Cell| {
@@ -398,6 +428,40 @@ mod tests {
             true
         });
         assert_eq!(path, None, "no escape through the peer");
+    }
+
+    #[test]
+    fn no_path_through_a_tractor_that_passes_over_the_uav_before_it_moves() {
+        // The tractor's front 1.5 m from a UAV that needs 1 s to start: it drives over
+        // the UAV's cell first. Judged from the start time alone, the way west (behind
+        // the tractor, where its body was) looked like backing out of it, and an
+        // orchard fleet's escape flew into the tractor that way.
+        let (g, d, tractor) = alley();
+        let at = Point::new(12.5, 4.5);
+        let path = escape_path(
+            &g,
+            &d,
+            std::slice::from_ref(&tractor),
+            &query(at),
+            &|_| false,
+            &|_| true,
+        );
+        assert_eq!(path, None);
+        // Starting at once, it can still flee east ahead of the tractor.
+        let q = EscapeQuery {
+            start_delay_s: 0.0,
+            ..query(Point::new(14.5, 4.5))
+        };
+        let path = escape_path(
+            &g,
+            &d,
+            std::slice::from_ref(&tractor),
+            &q,
+            &|_| false,
+            &|_| true,
+        )
+        .expect("an escape ahead of the tractor");
+        assert!(path.last().unwrap().x >= 50.0, "{path:?}");
     }
 
     #[test]
