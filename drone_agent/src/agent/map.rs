@@ -81,8 +81,9 @@ impl Agent {
     }
 
     pub(super) fn prune_tracked(&mut self, now: f64) {
-        let max_age = self.config.idstar.separation.max_age_s;
-        self.tracked.retain(|_, t| now - t.observed_s <= max_age);
+        let sep = &self.config.idstar.separation;
+        self.tracked
+            .retain(|_, t| now - t.observed_s <= sep.max_age_of(&t.source));
     }
 
     /// The tracked obstacles changed (or time moved their predictions): the planner's

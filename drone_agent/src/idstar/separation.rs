@@ -29,8 +29,12 @@ pub struct SeparationParams {
     pub step_s: f64,
     /// Width of the costlier ring beyond the blocking radius, metres. 4.0 by default.
     pub ring_m: f64,
-    /// Observations older than this are dropped, seconds. 5.0 by default.
+    /// Observations of UAVs older than this are dropped, seconds. 5.0 by default.
     pub max_age_s: f64,
+    /// Sightings of machinery are kept this long, seconds; 30.0 by default. A machine
+    /// drives on where no UAV sees it (along an alley, say), and a UAV that forgot it
+    /// holds in its way until it is 10 m off, boxing in the peers behind it.
+    pub machine_max_age_s: f64,
 }
 
 impl Default for SeparationParams {
@@ -41,6 +45,7 @@ impl Default for SeparationParams {
             step_s: 0.5,
             ring_m: 4.0,
             max_age_s: 5.0,
+            machine_max_age_s: 30.0,
         }
     }
 }
@@ -52,7 +57,16 @@ impl SeparationParams {
         non_negative("horizon_s", self.horizon_s)?;
         positive("step_s", self.step_s)?;
         non_negative("ring_m", self.ring_m)?;
-        non_negative("max_age_s", self.max_age_s)
+        non_negative("max_age_s", self.max_age_s)?;
+        non_negative("machine_max_age_s", self.machine_max_age_s)
+    }
+
+    /// How long `source`'s observations are kept, seconds.
+    pub fn max_age_of(&self, source: &ObstacleSource) -> f64 {
+        match source {
+            ObstacleSource::Uav(_) => self.max_age_s,
+            ObstacleSource::Equipment(_) => self.machine_max_age_s,
+        }
     }
 }
 
@@ -111,7 +125,7 @@ impl DynamicLayer {
 
     /// Rasterises `obstacles` as seen at time `now_s` on the grid shape of `grid`.
     /// `ring_cost(x)` is the extra cost per metre at `x` metres beyond the blocking
-    /// radius (`0 <= x <= ring_m`). Observations older than `max_age_s` are skipped.
+    /// radius (`0 <= x <= ring_m`). Observations older than their kind's age limit ([`SeparationParams::max_age_of`]) are skipped.
     pub fn build(
         grid: &Grid,
         obstacles: &[TrackedObstacle],
@@ -124,7 +138,7 @@ impl DynamicLayer {
         let steps = (params.horizon_s / params.step_s).floor() as usize;
         for ob in obstacles {
             let age = now_s - ob.observed_s;
-            if !(age >= -1e-9 && age <= params.max_age_s) {
+            if !(age >= -1e-9 && age <= params.max_age_of(&ob.source)) {
                 continue;
             }
             let r = ob.radius_m;
