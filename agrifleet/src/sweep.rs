@@ -56,6 +56,10 @@ pub struct SafetyArgs {
     /// Exit with status 1 when any fleet misses a target (or cannot be flown).
     #[arg(long)]
     pub require_safe: bool,
+    /// Exit with status 1 when more than this many fleets miss a target: a guard
+    /// against getting worse while the targets are not met yet (CI's short sweep).
+    #[arg(long, value_name = "N", conflicts_with = "require_safe")]
+    pub max_unsafe: Option<usize>,
     /// Output.
     #[command(flatten)]
     pub output: OutputArgs,
@@ -154,11 +158,18 @@ pub fn run(args: &SafetyArgs) -> Result<ExitCode> {
         std::fs::write(path, &out.text)
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
-    let unsafe_fleets = flown.iter().any(|f| !f.is_safe());
-    Ok(if args.require_safe && unsafe_fleets {
-        ExitCode::FAILURE
+    let unsafe_fleets = flown.iter().filter(|f| !f.is_safe()).count();
+    let allowed = if args.require_safe {
+        Some(0)
     } else {
-        ExitCode::SUCCESS
+        args.max_unsafe
+    };
+    Ok(match allowed {
+        Some(n) if unsafe_fleets > n => {
+            eprintln!("{unsafe_fleets} fleets missed a target; at most {n} may");
+            ExitCode::FAILURE
+        }
+        _ => ExitCode::SUCCESS,
     })
 }
 
