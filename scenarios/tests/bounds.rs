@@ -117,3 +117,24 @@ fn a_route_of_too_many_points_or_too_long_to_sweep_is_refused() {
         assert!(msg.contains(says), "{msg}");
     }
 }
+
+#[test]
+fn a_route_may_start_outside_only_while_the_footprint_touches_the_field() {
+    // The orchard's tractor is 4 m long (x from -2 to 2 about its reference point):
+    // at x = -2 its front touches the west edge, it drives in from the lane beside the
+    // field; at x = -2.5 it is wholly outside, and the point is refused.
+    let s = find_shipped("02_small_orchard").expect("shipped");
+    let old = "route = [[2.0, 30.0], [118.0, 30.0]]";
+    assert!(s.text.contains(old), "the tractor");
+    let touching = s.text.replace(old, "route = [[-2.0, 30.0], [118.0, 30.0]]");
+    let sc = Scenario::parse(&touching, s.file_name).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(sc.equipment()[0].event.route[0].x, -2.0);
+    let beyond = s.text.replace(old, "route = [[-2.5, 30.0], [118.0, 30.0]]");
+    let err = Scenario::parse(&beyond, s.file_name).expect_err("refused");
+    let msg = err.to_string();
+    assert_eq!(err.key(), Some("equipment[0].route[0]"), "{msg}");
+    assert!(
+        err.line().is_some() && msg.contains("does not reach it"),
+        "{msg}"
+    );
+}
