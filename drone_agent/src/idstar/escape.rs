@@ -262,6 +262,16 @@ mod tests {
         (g, d, tractor)
     }
 
+    /// The escape of one obstacle, no cells blocked ahead of time, any goal allowed.
+    fn search(
+        g: &Grid,
+        d: &DistanceField,
+        ob: &TrackedObstacle,
+        q: &EscapeQuery,
+    ) -> Option<Vec<Point>> {
+        escape_path(g, d, std::slice::from_ref(ob), q, &|_| false, &|_| true)
+    }
+
     fn query(at: Point) -> EscapeQuery {
         EscapeQuery {
             position: at,
@@ -288,15 +298,7 @@ mod tests {
             0.25,
             0.0
         ));
-        let path = escape_path(
-            &g,
-            &d,
-            std::slice::from_ref(&tractor),
-            &query(at),
-            &|_| false,
-            &|_| true,
-        )
-        .unwrap();
+        let path = search(&g, &d, &tractor, &query(at)).unwrap();
         let end = *path.last().unwrap();
         // Out of the alley (x >= 50), not back past the tractor.
         assert!(end.x >= 50.0, "{end:?}");
@@ -318,15 +320,7 @@ mod tests {
     fn a_uav_out_of_the_way_stays_put() {
         let (g, d, tractor) = alley();
         let at = Point::new(55.5, 8.5);
-        let path = escape_path(
-            &g,
-            &d,
-            std::slice::from_ref(&tractor),
-            &query(at),
-            &|_| false,
-            &|_| true,
-        )
-        .unwrap();
+        let path = search(&g, &d, &tractor, &query(at)).unwrap();
         assert_eq!(path, vec![at]);
     }
 
@@ -349,10 +343,7 @@ mod tests {
             static_clearance_m: 4.0,
             ..query(at)
         };
-        let path = escape_path(&g, &d, std::slice::from_ref(&peer), &q, &|_| false, &|_| {
-            true
-        })
-        .expect("backs out of the radius");
+        let path = search(&g, &d, &peer, &q).expect("backs out of the radius");
         let dist: Vec<f64> = path.iter().map(|p| (*p - peer.position).norm()).collect();
         assert!(
             dist.windows(2).all(|w| w[1] > w[0]),
@@ -382,10 +373,7 @@ mod tests {
             start_delay_s: 0.0,
             ..query(at)
         };
-        let path = escape_path(&g, &d, std::slice::from_ref(&peer), &q, &|_| false, &|_| {
-            true
-        })
-        .expect("an escape in the open");
+        let path = search(&g, &d, &peer, &q).expect("an escape in the open");
         let d0 = predicted_distance(&peer, 1.0, at, 0.0);
         let mut len = 0.0;
         for w in path.windows(2) {
@@ -424,9 +412,7 @@ mod tests {
             start_delay_s: 0.0,
             ..query(Point::new(21.5, 10.5))
         };
-        let path = escape_path(&g, &d, std::slice::from_ref(&peer), &q, &|_| false, &|_| {
-            true
-        });
+        let path = search(&g, &d, &peer, &q);
         assert_eq!(path, None, "no escape through the peer");
     }
 
@@ -438,29 +424,14 @@ mod tests {
         // orchard fleet's escape flew into the tractor that way.
         let (g, d, tractor) = alley();
         let at = Point::new(12.5, 4.5);
-        let path = escape_path(
-            &g,
-            &d,
-            std::slice::from_ref(&tractor),
-            &query(at),
-            &|_| false,
-            &|_| true,
-        );
+        let path = search(&g, &d, &tractor, &query(at));
         assert_eq!(path, None);
         // Starting at once, it can still flee east ahead of the tractor.
         let q = EscapeQuery {
             start_delay_s: 0.0,
             ..query(Point::new(14.5, 4.5))
         };
-        let path = escape_path(
-            &g,
-            &d,
-            std::slice::from_ref(&tractor),
-            &q,
-            &|_| false,
-            &|_| true,
-        )
-        .expect("an escape ahead of the tractor");
+        let path = search(&g, &d, &tractor, &q).expect("an escape ahead of the tractor");
         assert!(path.last().unwrap().x >= 50.0, "{path:?}");
     }
 
@@ -478,16 +449,6 @@ mod tests {
         }
         let d = DistanceField::new(&g);
         let at = Point::new(20.5, 4.5);
-        assert!(
-            escape_path(
-                &g,
-                &d,
-                std::slice::from_ref(&tractor),
-                &query(at),
-                &|_| false,
-                &|_| true
-            )
-            .is_none()
-        );
+        assert!(search(&g, &d, &tractor, &query(at)).is_none());
     }
 }
