@@ -13,7 +13,9 @@
 //! - `bench fuzz`: every message handler fed generated and mutated messages
 //!   ([`crate::fuzz`]);
 //! - `bench safety`: generated fleets flown to their end, their safety targets checked
-//!   ([`crate::sweep`]).
+//!   ([`crate::sweep`]);
+//! - `bench fleet`: N UAVs as processes on a generated open field, what a flight
+//!   costs the machine ([`crate::fleet_bench`]).
 //!
 //! Each prints a table, or JSON with `--json` (the same figures plus `command` and
 //! `machine`), and `--out FILE` writes that text to a file too.
@@ -68,6 +70,10 @@ pub enum BenchWhat {
     /// through them, fleets of 3 to 10 UAVs flown to their end in one process; one line
     /// per fleet and a summary of the targets missed.
     Safety(crate::sweep::SafetyArgs),
+    /// The fleet at scale: N UAVs (default 8, 16, 32, 64) as real processes on a
+    /// generated open field; wall time per simulated second, messages per second and
+    /// memory per process.
+    Fleet(crate::fleet_bench::FleetBenchArgs),
 }
 
 /// Where and how a bench prints.
@@ -265,6 +271,7 @@ pub fn run(args: &BenchArgs) -> Result<ExitCode> {
         BenchWhat::Latency(a) => latency(a),
         BenchWhat::Fuzz(a) => crate::fuzz::run(a),
         BenchWhat::Safety(a) => crate::sweep::run(a),
+        BenchWhat::Fleet(a) => crate::fleet_bench::run(a),
     }
 }
 

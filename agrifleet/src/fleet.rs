@@ -349,11 +349,86 @@ fn fetch_scenario(
     ))
 }
 
-/// A child process with its log file.
+/// A child process with its log file and the memory it was last seen holding.
 struct Proc {
     name: String,
     child: Child,
     log: PathBuf,
+    memory: Memory,
+}
+
+/// A process's memory as `/proc/<pid>/status` last showed it while it ran, in KiB: its
+/// peak resident set (`VmHWM`, shared pages of the binary and libraries included) and
+/// the largest private anonymous resident memory seen (`RssAnon`, what the process
+/// itself costs). `None` where the kernel gave no figure (a process that ended before
+/// the first look, or a system without `/proc`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Memory {
+    /// Peak resident set size, KiB.
+    pub peak_rss_kib: Option<u64>,
+    /// Largest anonymous resident memory seen, KiB.
+    pub peak_anon_kib: Option<u64>,
+}
+
+impl Memory {
+    /// Reads the process's status file again; the peaks keep their largest value.
+    fn sample(&mut self, pid: u32) {
+        let Ok(text) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
+            return;
+        };
+        let kib = |key: &str| {
+            text.lines()
+                .find_map(|l| l.strip_prefix(key))
+                .and_then(|v| v.trim().strip_suffix("kB"))
+                .and_then(|v| v.trim().parse::<u64>().ok())
+        };
+        let keep = |slot: &mut Option<u64>, v: Option<u64>| {
+            if let Some(v) = v {
+                *slot = Some(slot.map_or(v, |s| s.max(v)));
+            }
+        };
+        keep(&mut self.peak_rss_kib, kib("VmHWM:"));
+        keep(&mut self.peak_anon_kib, kib("RssAnon:"));
+    }
+}
+
+impl Proc {
+    /// The exit status once the process has ended; samples its memory while it runs.
+    fn poll(&mut self) -> Result<Option<std::process::ExitStatus>> {
+        self.memory.sample(self.child.id());
+        Ok(self.child.try_wait()?)
+    }
+}
+
+/// How one process of a flight ended.
+#[derive(Debug, Clone)]
+pub struct ProcessEnd {
+    /// `coordinator` or `uav-<id>`.
+    pub name: String,
+    /// Its stderr log.
+    pub log: PathBuf,
+    /// Its exit status; `None` when it had to be killed.
+    pub status: Option<std::process::ExitStatus>,
+    /// Its memory while it ran.
+    pub memory: Memory,
+}
+
+/// What one flight of `agrifleet up` left: the coordinator's report (when it wrote
+/// one) and how each process ended.
+#[derive(Debug)]
+pub struct Flight {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The transport flown over.
+    pub transport: &'static str,
+    /// The coordinator's report, `None` when it wrote none or it does not parse.
+    pub report: Option<coordinator::run::MissionReport>,
+    /// Wall time from the first process started to the last one ended.
+    pub wall_s: f64,
+    /// The coordinator.
+    pub coordinator: ProcessEnd,
+    /// The agents, in id order.
+    pub agents: Vec<ProcessEnd>,
 }
 
 fn spawn(exe: &Path, name: &str, args: &[String], logs: &Path) -> Result<Proc> {
@@ -371,11 +446,61 @@ fn spawn(exe: &Path, name: &str, args: &[String], logs: &Path) -> Result<Proc> {
         name: name.into(),
         child,
         log,
+        memory: Memory::default(),
     })
 }
 
-/// `agrifleet up`: coordinator and agents as child processes of this one.
+/// `agrifleet up`: coordinator and agents as child processes of this one, then the
+/// summary.
 pub fn up(args: &UpArgs) -> Result<ExitCode> {
+    let flight = fly(args, Say::Stdout)?;
+    let Some(report) = &flight.report else {
+        if args.report.exists() {
+            eprintln!("the report {} does not parse", args.report.display());
+        }
+        let c = &flight.coordinator;
+        eprintln!(
+            "the coordinator exited ({}) without a report; its log: {}",
+            c.status.map_or("killed".into(), |s| s.to_string()),
+            c.log.display()
+        );
+        print_tail(&c.log);
+        return Ok(ExitCode::FAILURE);
+    };
+    print_summary(report, flight.wall_s);
+    for a in &flight.agents {
+        if let Ok(text) = std::fs::read_to_string(&a.log)
+            && (text.contains("panicked") || text.contains("Error:"))
+        {
+            eprintln!(
+                "{} reported a failure; its log: {}",
+                a.name,
+                a.log.display()
+            );
+        }
+    }
+    let success = flight.coordinator.status.is_some_and(|s| s.success());
+    Ok(if success && report.outcome == "completed" {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// Where [`fly`] says which fleet it started: `up` on standard output, a bench (whose
+/// standard output is its table or JSON) on standard error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Say {
+    /// Standard output.
+    Stdout,
+    /// Standard error.
+    Stderr,
+}
+
+/// Flies `args`'s scenario as `agrifleet up` does (a coordinator and one agent per
+/// UAV, child processes of this one) and returns what it left, without printing a
+/// summary. Fails when it cannot start the processes or is interrupted.
+pub fn fly(args: &UpArgs, say: Say) -> Result<Flight> {
     let (spec, scenario) = match &args.scenario {
         Some(s) => (s.clone(), load_scenario(s)?),
         None => (
@@ -482,7 +607,7 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
         a.extend(agent_bus.clone());
         agents.push(spawn(&exe, &format!("uav-{id}"), &a, &args.logs_dir)?);
     }
-    println!(
+    let started_line = format!(
         "agrifleet up: {} ({} UAV{}) over {} as fleet {fleet}; process logs in {}",
         scenario.name(),
         n,
@@ -490,6 +615,10 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
         transport_name(kind),
         args.logs_dir.display()
     );
+    match say {
+        Say::Stdout => println!("{started_line}"),
+        Say::Stderr => eprintln!("{started_line}"),
+    }
     if let Some(addr) = args.live {
         println!("live view: ws://{addr} (Foxglove: Open connection)");
     }
@@ -500,7 +629,10 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
     };
     let stop = stop_flag();
     let status = loop {
-        if let Some(s) = coord.child.try_wait()? {
+        for a in &mut agents {
+            a.memory.sample(a.child.id());
+        }
+        if let Some(s) = coord.poll()? {
             break Some(s);
         }
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -516,56 +648,48 @@ pub fn up(args: &UpArgs) -> Result<ExitCode> {
     }
     // Agents end by themselves once the mission status is out; give them a moment.
     let deadline = Instant::now() + Duration::from_secs(15);
-    for a in &mut agents {
-        loop {
-            match a.child.try_wait()? {
-                Some(_) => break,
+    let mut ends = Vec::with_capacity(agents.len());
+    for mut a in agents {
+        let status = loop {
+            match a.poll()? {
+                Some(s) => break Some(s),
                 None if Instant::now() > deadline || status.is_none() => {
                     let _ = a.child.kill();
                     let _ = a.child.wait();
                     tracing::warn!("{} did not stop by itself; killed", a.name);
-                    break;
+                    break None;
                 }
                 None => std::thread::sleep(Duration::from_millis(50)),
             }
-        }
+        };
+        ends.push(ProcessEnd {
+            name: a.name,
+            log: a.log,
+            status,
+            memory: a.memory,
+        });
     }
     let Some(status) = status else {
         let _ = coord.child.kill();
         let _ = coord.child.wait();
         bail!("interrupted");
     };
-    let wall = started.elapsed().as_secs_f64();
-    let report: Option<coordinator::run::MissionReport> = std::fs::read_to_string(&args.report)
+    let wall_s = started.elapsed().as_secs_f64();
+    let report = std::fs::read_to_string(&args.report)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok());
-    let Some(report) = report else {
-        if args.report.exists() {
-            eprintln!("the report {} does not parse", args.report.display());
-        }
-        eprintln!(
-            "the coordinator exited ({status}) without a report; its log: {}",
-            coord.log.display()
-        );
-        print_tail(&coord.log);
-        return Ok(ExitCode::FAILURE);
-    };
-    print_summary(&report, wall);
-    for a in &agents {
-        if let Ok(text) = std::fs::read_to_string(&a.log)
-            && (text.contains("panicked") || text.contains("Error:"))
-        {
-            eprintln!(
-                "{} reported a failure; its log: {}",
-                a.name,
-                a.log.display()
-            );
-        }
-    }
-    Ok(if status.success() && report.outcome == "completed" {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
+    Ok(Flight {
+        scenario: scenario.name().to_string(),
+        transport: transport_name(kind),
+        report,
+        wall_s,
+        coordinator: ProcessEnd {
+            name: coord.name,
+            log: coord.log,
+            status: Some(status),
+            memory: coord.memory,
+        },
+        agents: ends,
     })
 }
 

@@ -5,6 +5,7 @@ mod check;
 mod cli;
 mod export;
 mod fleet;
+mod fleet_bench;
 mod fuzz;
 mod import;
 mod inspect;
