@@ -211,6 +211,7 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
     cfg.wait_timeout = wait;
     cfg.rejoin_grace = rejoin_grace;
     cfg.transport_name = transport_name(kind).into();
+    cfg.access_denials = Some(crate::acl::denials());
     // Kept alive to the end of the mission: dropping it stops the server.
     let live = match args.live {
         Some(addr) => {

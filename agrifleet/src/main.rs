@@ -1,5 +1,6 @@
 //! agrifleet: plans and flies a fleet of agricultural UAVs. See `agrifleet --help`.
 
+mod acl;
 mod bench;
 mod check;
 mod cli;
@@ -63,13 +64,21 @@ fn quiet_on_broken_pipe() {
     }));
 }
 
-/// Logs go to stderr so stdout stays for results (summaries, JSON).
+/// Logs go to stderr so stdout stays for results (summaries, JSON). Beside the
+/// user's filter, the router's access-control denials are counted and shown
+/// ([`acl`]), whatever that filter says of zenoh.
 fn init_tracing(filter: &str) {
+    use tracing_subscriber::Layer as _;
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
     let filter = tracing_subscriber::EnvFilter::try_new(filter)
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
+    let fmt = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
         .with_target(false)
+        .with_filter(filter);
+    let _ = tracing_subscriber::registry()
+        .with(fmt)
+        .with(acl::layer())
         .try_init();
 }

@@ -9,7 +9,7 @@ pub use crate::mission::{
 };
 use crate::mission::{Host, Input, Mission, MissionError, Outputs, RunFigures};
 use protocol::auth::FleetKey;
-use protocol::guard::{Bounds, EpochRule, Guard};
+use protocol::guard::{Bounds, DropReason, Drops, EpochRule, Guard};
 use protocol::log::{Recorder, RecorderHandle, RecorderOptions};
 use protocol::msg::{Body, MissionPhase, MissionStatus, ScenarioText, UavId};
 use protocol::topic::{self, FleetId, sender};
@@ -17,7 +17,7 @@ use protocol::transport::{LivelinessEvent, LivelinessWatch, Outbox, Subscription
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 use thiserror::Error;
 
@@ -59,6 +59,10 @@ pub struct CoordinatorRunConfig {
     /// The fleet key, when the fleet seals its messages ([`protocol::auth`]): every
     /// message sent is sealed and every one received must be. Default none.
     pub key: Option<FleetKey>,
+    /// Messages refused outside the coordinator's own checks and counted elsewhere in
+    /// its process (the zenoh router's access control denials), added to the report's
+    /// drops as [`DropReason::AccessDenied`]. Default none.
+    pub access_denials: Option<Arc<AtomicU64>>,
 }
 
 /// A progress callback: the mission's figures after each tick. Called on the
@@ -92,6 +96,7 @@ impl CoordinatorRunConfig {
             on_progress: None,
             epoch: None,
             key: None,
+            access_denials: None,
         }
     }
 }
@@ -224,10 +229,10 @@ pub fn run(
         &mut Sink(&mut out),
         published,
         wall_start.elapsed().as_secs_f64(),
-        bus.guard.drops().clone(),
+        drops(&bus, cfg),
     )?;
     bus.drain(&mut mission, cfg)?;
-    let dropped = bus.guard.drops().clone();
+    let dropped = drops(&bus, cfg);
     if !dropped.is_empty() {
         tracing::warn!(
             "the coordinator dropped {} messages from the bus: {}",
@@ -255,6 +260,18 @@ pub fn run(
         write_report(path, &report)?;
     }
     Ok(report)
+}
+
+/// What the coordinator dropped: its own checks' counts and the router's denials.
+fn drops(bus: &Bus, cfg: &CoordinatorRunConfig) -> Drops {
+    let mut d = bus.guard.drops().clone();
+    if let Some(n) = &cfg.access_denials {
+        let n = n.load(Ordering::Relaxed);
+        if n > 0 {
+            d.insert(DropReason::AccessDenied, n);
+        }
+    }
+    d
 }
 
 fn write_report(path: &Path, report: &MissionReport) -> Result<(), RunError> {

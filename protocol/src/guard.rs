@@ -62,11 +62,15 @@ pub enum DropReason {
     Repeated,
     /// A sequence number too far behind or ahead of the sender's highest.
     OutOfWindow,
+    /// Refused by the zenoh router's access control before it reached any receiver: a
+    /// fleet identity publishing where its certificate may not (counted by the
+    /// coordinator, whose process is the router).
+    AccessDenied,
 }
 
 impl DropReason {
     /// Every reason, in report order.
-    pub const ALL: [DropReason; 8] = [
+    pub const ALL: [DropReason; 9] = [
         DropReason::BadTag,
         DropReason::Undecodable,
         DropReason::ForeignFleet,
@@ -75,6 +79,7 @@ impl DropReason {
         DropReason::Invalid,
         DropReason::Repeated,
         DropReason::OutOfWindow,
+        DropReason::AccessDenied,
     ];
 
     /// The reason's name in reports ("bad_tag", ...).
@@ -88,6 +93,7 @@ impl DropReason {
             DropReason::Invalid => "invalid",
             DropReason::Repeated => "repeated",
             DropReason::OutOfWindow => "out_of_window",
+            DropReason::AccessDenied => "access_denied",
         }
     }
 }

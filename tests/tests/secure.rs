@@ -196,7 +196,7 @@ fn session(
 
 /// The coordinator's router enforces the fleet's access control by certificate:
 /// uav-1 may publish its own telemetry but not uav-0's, nor a plan; an observer
-/// sees only what was allowed.
+/// sees only what was allowed, and the coordinator's log names each denial.
 #[test]
 fn a_uav_identity_cannot_publish_another_uavs_topics() {
     use protocol::topic::{self, FleetId};
@@ -248,4 +248,146 @@ fn a_uav_identity_cannot_publish_another_uavs_topics() {
             "{t} got through: {got:?}"
         );
     }
+    // The router said so, naming who tried what where; the allowed topic is no denial.
+    let log = std::fs::read_to_string(dir.path().join("coordinator.log")).expect("its log");
+    for t in &forged {
+        assert!(
+            log.contains(&format!("denied uav-1: Put (ingress) on {t} ")),
+            "no denial of {t} in the coordinator's log:\n{log}"
+        );
+    }
+    assert!(
+        !log.contains(&format!("Put (ingress) on {own} ")),
+        "the allowed topic was denied:\n{log}"
+    );
+}
+
+/// A keyed fleet under attack by holders of its own keys: the operator's `replay`
+/// identity replays an earlier mission's log onto the live fleet, and a captured
+/// drone's certificate (uav-1's, while uav-1 flies) publishes uav-0's telemetry and a
+/// plan. The live mission is the harness's all the same; the coordinator counts the
+/// replayed messages as another epoch's and the router's refusals as `access_denied`.
+#[test]
+fn a_replayed_log_and_a_captured_identity_change_nothing_in_a_keyed_fleet() {
+    use protocol::topic::{self, FleetId};
+    let dir = scratch("secure-replay");
+    let fleet_name = "secure-replay";
+    keys_init(dir.path(), fleet_name, "keys");
+    let fleet = FleetId::new(fleet_name).expect("fleet id");
+    let keyed = ["--keys", "keys"];
+
+    let endpoint = format!("quic/127.0.0.1:{}", free_port());
+    let f = OrchardFleet {
+        dir: dir.path(),
+        fleet: fleet_name,
+        endpoint: &endpoint,
+    };
+    let mut c = f.coordinator(&[
+        "--keys",
+        "keys",
+        "--time-factor",
+        "inf",
+        "--log",
+        "earlier.mcap",
+    ]);
+    let mut agents: Vec<_> = (0..3)
+        .map(|u| f.agent(u, &format!("earlier-{u}"), &keyed))
+        .collect();
+    assert!(
+        wait_status(&mut c, Duration::from_secs(300)).is_some_and(|s| s.success()),
+        "the earlier mission failed"
+    );
+    for a in &mut agents {
+        let _ = wait_status(a, Duration::from_secs(30));
+    }
+
+    // The live mission, at the scenario's pace so the replay overlaps it.
+    let endpoint = format!("quic/127.0.0.1:{}", free_port());
+    let f = OrchardFleet {
+        dir: dir.path(),
+        fleet: fleet_name,
+        endpoint: &endpoint,
+    };
+    let mut coordinator = f.coordinator(&[
+        "--keys",
+        "keys",
+        "--report",
+        "report.json",
+        "--log",
+        "live.mcap",
+    ]);
+    let mut agents: Vec<_> = (0..3)
+        .map(|u| f.agent(u, &format!("uav-{u}"), &keyed))
+        .collect();
+    f.wait_joined(&mut coordinator, 3);
+    let mut replay = std::process::Command::new(agrifleet_tests::agrifleet_bin())
+        .args([
+            "replay",
+            "earlier.mcap",
+            "--fleet",
+            fleet_name,
+            "--keys",
+            "keys",
+            "--mode",
+            "client",
+            "--connect",
+            &endpoint,
+            "--delay",
+            "0.2",
+        ])
+        .current_dir(dir.path())
+        .stdout(std::fs::File::create(dir.path().join("replay.out")).expect("out"))
+        .stderr(std::fs::File::create(dir.path().join("replay.log")).expect("log"))
+        .spawn()
+        .expect("replay starts");
+    let captured = session(dir.path(), "uav-1", &endpoint);
+    let forged = [topic::telemetry(&fleet, 0), topic::plan(&fleet, 1)];
+    let deadline = std::time::Instant::now() + Duration::from_secs(300);
+    let status = loop {
+        if let Ok(Some(s)) = coordinator.try_wait() {
+            break s;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the mission did not end"
+        );
+        for t in &forged {
+            let _ = captured.publish(t, b"forged");
+        }
+        std::thread::sleep(Duration::from_millis(150));
+    };
+    let _ = replay.kill();
+    let _ = replay.wait();
+    for a in &mut agents {
+        let _ = wait_status(a, Duration::from_secs(30));
+    }
+    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    assert!(
+        status.success(),
+        "the live mission failed:\n{}",
+        read("coordinator.log")
+    );
+    let (said, replayed) = (read("replay.out"), read("replay.log"));
+    assert!(
+        said.contains("replaying") && !replayed.contains("error"),
+        "the replay did not run:\n{said}\n{replayed}"
+    );
+    let scenario = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .load()
+        .expect("loads");
+    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+    let text = read("report.json");
+    let r: serde_json::Value = serde_json::from_str(&text).expect("parses");
+    for reason in ["foreign_epoch", "access_denied"] {
+        assert!(
+            r["dropped"][reason].as_u64().unwrap_or(0) > 0,
+            "the coordinator counted no {reason}: {}",
+            r["dropped"]
+        );
+    }
+    assert!(
+        read("coordinator.log").contains("access control denied uav-1: Put (ingress) on"),
+        "the router did not say so"
+    );
 }
