@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
+use crate::auth::FleetKey;
 use crate::codec;
 use crate::error::{Error, Result};
 use crate::log::{LogOptions, LogWriter};
@@ -46,6 +47,11 @@ pub enum BenchBackend {
     /// Two iceoryx2 nodes in shared memory.
     #[cfg(feature = "iceoryx2")]
     Iceoryx2,
+    /// [`BenchBackend::Iceoryx2`] with every message sealed by its sender and opened
+    /// by its receiver under a fleet key ([`crate::auth`]: what `--keys` adds on a
+    /// link without TLS).
+    #[cfg(feature = "iceoryx2")]
+    Iceoryx2Sealed,
 }
 
 impl BenchBackend {
@@ -58,6 +64,8 @@ impl BenchBackend {
             BenchBackend::ZenohBatched,
             #[cfg(feature = "iceoryx2")]
             BenchBackend::Iceoryx2,
+            #[cfg(feature = "iceoryx2")]
+            BenchBackend::Iceoryx2Sealed,
             #[cfg(feature = "inproc")]
             BenchBackend::InProcess,
         ]
@@ -76,6 +84,18 @@ impl BenchBackend {
             BenchBackend::ZenohQuicMtls => "zenoh-quic-mtls",
             #[cfg(feature = "iceoryx2")]
             BenchBackend::Iceoryx2 => "iceoryx2",
+            #[cfg(feature = "iceoryx2")]
+            BenchBackend::Iceoryx2Sealed => "iceoryx2-sealed",
+        }
+    }
+
+    /// The key its messages are sealed with, if it seals (a fixed one: the cost of an
+    /// HMAC does not depend on the key).
+    pub fn key(self) -> Option<FleetKey> {
+        match self {
+            #[cfg(feature = "iceoryx2")]
+            BenchBackend::Iceoryx2Sealed => Some(FleetKey::from_bytes([0x5A; 32])),
+            _ => None,
         }
     }
 
@@ -127,7 +147,7 @@ impl BenchBackend {
                 Ok((Arc::new(a), Arc::new(b)))
             }
             #[cfg(feature = "iceoryx2")]
-            BenchBackend::Iceoryx2 => {
+            BenchBackend::Iceoryx2 | BenchBackend::Iceoryx2Sealed => {
                 use crate::transport::iceoryx2::{IceoryxOptions, IceoryxTransport};
                 let options = IceoryxOptions::with_prefix(format!(
                     "agrifleet_bench_{}_{tag}_",
@@ -389,6 +409,7 @@ pub fn latency(
     b: Arc<dyn Transport>,
     payload_bytes: usize,
     round_trips: usize,
+    key: Option<&FleetKey>,
 ) -> Result<LatencyStats> {
     let name = format!("latency {backend} {payload_bytes} B");
     let fleet = bench_fleet(&format!("lat{payload_bytes}"))?;
@@ -400,12 +421,24 @@ pub fn latency(
     let echo_stop = stop.clone();
     let echo_b = b.clone();
     let echo_pong = pong.clone();
+    let echo_key = key.cloned();
     let echo = std::thread::Builder::new()
         .name("bench-echo".into())
         .spawn(move || -> Result<()> {
             while !echo_stop.load(Ordering::SeqCst) {
                 if let Some(d) = pings.recv_timeout(Duration::from_millis(50))? {
-                    echo_b.publish(&echo_pong, &d.payload)?;
+                    match &echo_key {
+                        // The path probes of `connect` come back as they are.
+                        Some(_) if d.payload.starts_with(b"probe:") => {
+                            echo_b.publish(&echo_pong, &d.payload)?;
+                        }
+                        Some(k) => {
+                            if let Some(m) = k.open(&d.payload) {
+                                echo_b.publish(&echo_pong, &sealed(k, m))?;
+                            }
+                        }
+                        None => echo_b.publish(&echo_pong, &d.payload)?,
+                    }
                 }
             }
             Ok(())
@@ -420,10 +453,18 @@ pub fn latency(
         for i in 0..(warmup + round_trips) {
             payload[..8].copy_from_slice(&(i as u64).to_le_bytes());
             let t = Instant::now();
-            a.publish(&ping, &payload)?;
+            match key {
+                Some(k) => a.publish(&ping, &sealed(k, &payload))?,
+                None => a.publish(&ping, &payload)?,
+            }
             loop {
-                match pongs.recv_timeout(Duration::from_secs(10))? {
-                    Some(d) if d.payload.get(..8) == payload.get(..8) => break,
+                let got = pongs.recv_timeout(Duration::from_secs(10))?;
+                let body = got.as_ref().map(|d| match key {
+                    Some(k) => k.open(&d.payload).unwrap_or_default(),
+                    None => &d.payload[..],
+                });
+                match body {
+                    Some(b) if b.get(..8) == payload.get(..8) => break,
                     Some(_) => continue,
                     None => return Err(bench_err(&name, format!("round trip {i} timed out"))),
                 }
@@ -460,6 +501,7 @@ pub fn throughput(
     b: Arc<dyn Transport>,
     payload_bytes: usize,
     messages: u64,
+    key: Option<&FleetKey>,
 ) -> Result<ThroughputStats> {
     let name = format!("throughput {backend} {payload_bytes} B");
     let fleet = bench_fleet(&format!("thr{payload_bytes}"))?;
@@ -469,14 +511,18 @@ pub fn throughput(
     drain(&sub, Duration::from_millis(100))?;
     let payload = vec![0x5Au8; payload_bytes.max(1)];
     let start = Instant::now();
+    let count_key = key.cloned();
     let counter = std::thread::Builder::new()
         .name("bench-count".into())
         .spawn(move || -> Result<Duration> {
             let mut n = 0u64;
             while n < messages {
                 match sub.recv_timeout(Duration::from_secs(20))? {
-                    Some(d) if !d.payload.starts_with(b"probe:") => n += 1,
-                    Some(_) => {}
+                    Some(d) if d.payload.starts_with(b"probe:") => {}
+                    Some(d) => match &count_key {
+                        Some(k) if k.open(&d.payload).is_none() => {}
+                        _ => n += 1,
+                    },
                     None => {
                         return Err(bench_err(
                             "throughput",
@@ -489,7 +535,11 @@ pub fn throughput(
         })
         .map_err(|e| bench_err(&name, e))?;
     for _ in 0..messages {
-        a.publish(&t, &payload)?;
+        match key {
+            // A fresh buffer per message, as a sealing sender makes one.
+            Some(k) => a.publish(&t, &sealed(k, &payload))?,
+            None => a.publish(&t, &payload)?,
+        }
     }
     let elapsed = counter
         .join()
@@ -500,6 +550,13 @@ pub fn throughput(
         messages,
         elapsed,
     ))
+}
+
+/// `message` with its seal under `key` appended.
+fn sealed(key: &FleetKey, message: &[u8]) -> Vec<u8> {
+    let mut v = message.to_vec();
+    key.seal(&mut v);
+    v
 }
 
 /// A realistic telemetry message.
@@ -586,16 +643,26 @@ pub fn run_bus_bench(config: &BusBenchConfig) -> Result<BenchReport> {
     for (i, &backend) in config.backends.iter().enumerate() {
         for &size in &config.latency_sizes {
             let (a, b) = backend.pair(&format!("l{i}{size}"), config.identities.as_ref())?;
-            report
-                .latency
-                .push(latency(backend.name(), a, b, size, config.round_trips)?);
+            report.latency.push(latency(
+                backend.name(),
+                a,
+                b,
+                size,
+                config.round_trips,
+                backend.key().as_ref(),
+            )?);
         }
         for &size in &config.throughput_sizes {
             let (a, b) = backend.pair(&format!("t{i}{size}"), config.identities.as_ref())?;
             let messages = (config.throughput_bytes / size.max(1)).clamp(1000, 1_000_000) as u64;
-            report
-                .throughput
-                .push(throughput(backend.name(), a, b, size, messages)?);
+            report.throughput.push(throughput(
+                backend.name(),
+                a,
+                b,
+                size,
+                messages,
+                backend.key().as_ref(),
+            )?);
         }
     }
     for foxglove in [false, true] {
@@ -640,5 +707,19 @@ mod tests {
         assert!(report.to_table().contains("in-process"));
         let json: serde_json::Value = serde_json::from_str(&report.to_json()).expect("json");
         assert_eq!(json["latency"][0]["payload_bytes"], 64);
+    }
+
+    /// With a key every message is sealed and opened on the way: the round trips and
+    /// the counted messages are those that opened.
+    #[cfg(feature = "inproc")]
+    #[test]
+    fn sealed_rows_seal_and_open_every_message() {
+        let key = FleetKey::from_bytes([7; 32]);
+        let (a, b) = BenchBackend::InProcess.pair("s", None).expect("a pair");
+        let l = latency("in-process-sealed", a, b, 64, 20, Some(&key)).expect("round trips");
+        assert_eq!(l.samples, 20);
+        let (a, b) = BenchBackend::InProcess.pair("t", None).expect("a pair");
+        let t = throughput("in-process-sealed", a, b, 64, 1000, Some(&key)).expect("moves");
+        assert_eq!(t.messages, 1000);
     }
 }
