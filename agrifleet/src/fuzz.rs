@@ -549,7 +549,8 @@ impl World {
         }
         let a_taken = own || tally(&mut rec.agent, m.class, a_kind, dropped);
         let Some(h) = header else { return };
-        if m.class == Class::Valid && c_taken && a_taken {
+        // A hello of no epoch takes no sequence number (`protocol::guard`).
+        if m.class == Class::Valid && c_taken && a_taken && h.epoch != 0 {
             self.taken.insert(h.sender.clone(), h.seq);
         }
         // A mutated sequence number that was taken moved the sender's window ahead:
@@ -885,6 +886,11 @@ impl Gen {
                 };
             }
             _ => {
+                // A hello of no epoch takes no sequence number, so none is wrong for
+                // it: give it the mission's, whose numbers count.
+                if h.epoch == 0 {
+                    h.epoch = c.epoch;
+                }
                 // Past the highest number handed out, behind one both receivers
                 // took, or one they took: wrong for both, whatever they dropped.
                 let top = w.seqs.get(&h.sender).copied().unwrap_or(0);

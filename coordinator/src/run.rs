@@ -501,7 +501,21 @@ impl Bus {
                     format!("hello from {}", missing.join(", ")),
                 ));
             }
-            if let Some(input @ Input::Hello(_)) = self.recv(Duration::from_millis(100))? {
+            let Some(d) = self.inputs.recv_timeout(Duration::from_millis(100))? else {
+                continue;
+            };
+            let Some(env) = self.guard.admit(&d.topic, &d.payload) else {
+                continue;
+            };
+            // A hello counts once it names this mission's epoch, that is once its agent
+            // has heard this coordinator (the scenario above, every 500 ms). One of
+            // epoch 0 may be a hello of another mission, replayed from its log; a live
+            // agent repeats its hello until the first clock, and the next names it.
+            if env.header.epoch == 0 {
+                tracing::debug!(sender = ?env.header.sender, "a hello without the epoch: waiting for the next");
+                continue;
+            }
+            if let Some(input @ Input::Hello(_)) = Input::from_envelope(env) {
                 mission.handle(input);
             }
         }

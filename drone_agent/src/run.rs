@@ -260,6 +260,9 @@ fn fly(
                 topic::all_obstacles(fleet),
                 topic::field_update(fleet).as_pattern(),
                 topic::status(fleet).as_pattern(),
+                // The scenario the coordinator repeats while it waits for hellos: it
+                // names the mission's epoch, which the agent's hellos must carry.
+                topic::scenario(fleet).as_pattern(),
             ],
         )?,
         peers: transport.subscribe_polled(&topic::all_telemetry(fleet))?,

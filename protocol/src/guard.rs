@@ -566,6 +566,13 @@ impl Guard {
         if let Some(b) = &self.bounds {
             b.check(&env.body).map_err(|e| (DropReason::Invalid, e))?;
         }
+        // A hello of no epoch (its agent has not heard the coordinator yet) admits
+        // nothing by itself (the coordinator waits for one naming its epoch), and may
+        // be a recorded one replayed: it takes no sequence number, or a replayed log
+        // would hold the live agent's numbers taken.
+        if h.epoch == 0 {
+            return Ok(Some(env));
+        }
         match self.windows.get_mut(&h.sender) {
             Some(w) => {
                 w.check(h.seq).map_err(|r| {

@@ -534,3 +534,86 @@ fn unsealed_and_wrongly_sealed_messages_never_reach_a_keyed_fleet_on_iceoryx2() 
         );
     }
 }
+
+/// A log of an earlier mission replayed onto a fleet whose coordinator still waits for
+/// its agents: the recorded hellos (sent before their agents heard that coordinator,
+/// so of no epoch, or of the earlier one) admit no UAV. Only the live agents' hellos,
+/// which name the live epoch, do, and the mission is the undisturbed one.
+#[test]
+fn a_log_replayed_before_the_start_admits_no_absent_uav() {
+    let dir = scratch("rogue-hellos");
+    let fleet_name = "rogue-hellos";
+    let scenario = orchard();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let f = OrchardFleet {
+        dir: dir.path(),
+        fleet: fleet_name,
+        endpoint: &endpoint,
+    };
+    let mut c = f.coordinator(&["--time-factor", "inf", "--log", "earlier.mcap"]);
+    let mut agents: Vec<Child> = (0..3).map(|u| f.agent(u, &format!("a{u}"), &[])).collect();
+    assert!(
+        wait_status(&mut c, Duration::from_secs(300)).is_some_and(|s| s.success()),
+        "the earlier mission failed"
+    );
+    for a in &mut agents {
+        let _ = wait_status(a, Duration::from_secs(30));
+    }
+
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let f = OrchardFleet {
+        dir: dir.path(),
+        fleet: fleet_name,
+        endpoint: &endpoint,
+    };
+    let mut coordinator = f.coordinator(&[
+        "--time-factor",
+        "inf",
+        "--report",
+        "report.json",
+        "--wait",
+        "120",
+    ]);
+    let mut replay = Command::new(agrifleet_bin())
+        .args([
+            "replay",
+            "earlier.mcap",
+            "--fleet",
+            fleet_name,
+            "--mode",
+            "client",
+            "--connect",
+            &endpoint,
+            "--fast",
+        ])
+        .current_dir(dir.path())
+        .stdout(std::fs::File::create(dir.path().join("replay.out")).expect("out"))
+        .stderr(std::fs::File::create(dir.path().join("replay.log")).expect("log"))
+        .spawn()
+        .expect("replay starts");
+    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    let status = wait_status(&mut replay, Duration::from_secs(120)).expect("the replay ends");
+    assert!(
+        status.success(),
+        "the replay failed:\n{}",
+        read("replay.log")
+    );
+    let coord = read("coordinator.log");
+    assert!(
+        !coord.contains("agent joined"),
+        "a replayed hello admitted a UAV:\n{coord}"
+    );
+    let mut agents: Vec<Child> = (0..3)
+        .map(|u| f.agent(u, &format!("uav-{u}"), &[]))
+        .collect();
+    let status = wait_status(&mut coordinator, Duration::from_secs(300)).expect("the mission ends");
+    for a in &mut agents {
+        let _ = wait_status(a, Duration::from_secs(30));
+    }
+    assert!(
+        status.success(),
+        "the live mission failed:\n{}",
+        read("coordinator.log")
+    );
+    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+}

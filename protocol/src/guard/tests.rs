@@ -133,6 +133,37 @@ fn the_coordinator_takes_hellos_before_the_epoch_and_nothing_else_without_it() {
     assert!(matches!(verdict(&mut g, &t), Ok(Some(_))));
 }
 
+/// Hellos of no epoch, recorded in another mission's log and replayed, take no
+/// sequence number: the live agent's own, from 0 again, still pass.
+#[test]
+fn hellos_of_no_epoch_leave_the_senders_sequence_numbers_free() {
+    let mut g = Guard::new(
+        &fleet(),
+        sender::COORDINATOR,
+        Some(bounds()),
+        None,
+        EpochRule::Own(EPOCH),
+    );
+    let hello = AgentHello {
+        uav: 1,
+        pid: 1,
+        host: "h".into(),
+        software_version: "v".into(),
+        position: None,
+    };
+    let mut recorded = Stamper::new(&fleet(), "uav-1").expect("valid");
+    for _ in 0..50 {
+        let h = recorded.stamp(0.0, hello.clone());
+        assert!(matches!(verdict(&mut g, &h), Ok(Some(_))));
+    }
+    let mut live = Stamper::new(&fleet(), "uav-1").expect("valid");
+    live.set_epoch(EPOCH);
+    let h = live.stamp(0.0, hello);
+    assert!(matches!(verdict(&mut g, &h), Ok(Some(_))));
+    let t = live.stamp(0.0, telemetry(1));
+    assert!(matches!(verdict(&mut g, &t), Ok(Some(_))));
+}
+
 #[test]
 fn header_fleet_sender_and_body_ids_must_match_the_topic() {
     let mut g = agent_guard(0);
