@@ -57,9 +57,9 @@ fn iceoryx_options(bus: &BusArgs, fleet: &FleetId, uavs: usize, role: ZenohMode)
     o.max_subscribers = o.max_subscribers.max(2 * n + 8);
     o.max_nodes = o.max_nodes.max(8 * n + 32);
     if role == ZenohMode::Peer {
-        // An agent watches only the coordinator, whose loss ends its flight anyway;
-        // each poll reads every node's details (8 agents polling at 500 ms took 8 %
-        // of the fleet's CPU). The coordinator keeps the default to see agents go.
+        // An agent watches only the coordinator, whose loss ends its flight anyway,
+        // and each poll reads every node's details (docs/BENCHMARKS.md, "Figures
+        // behind design choices"). The coordinator keeps the default to see agents go.
         o.liveliness_poll = AGENT_LIVELINESS_POLL;
     }
     o
