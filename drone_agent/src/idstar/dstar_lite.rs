@@ -191,20 +191,45 @@ pub const RESTART_SHARE: f64 = 0.25;
 /// while keys that truly differ differ by at least a fraction of an edge cost.
 pub const KEY_TIE_TOLERANCE: f64 = 1e-9;
 
+/// A queue entry: the key's two components as integers that order as
+/// `f64::total_cmp` orders the values (the same map `total_cmp` applies on every
+/// call, applied once here), then the vertex, so that comparing two entries compares
+/// three integers. The order is exactly [`Key::cmp`]'s, then the vertex index.
 #[derive(Clone, Copy, Debug)]
 struct Entry {
-    key: Key,
+    k0: i64,
+    k1: i64,
     vertex: u32,
+}
+
+/// The bits of `x` as an integer whose order is `f64::total_cmp`'s; its own inverse.
+#[inline]
+fn total_order_bits(x: i64) -> i64 {
+    x ^ (((x >> 63) as u64) >> 1) as i64
 }
 
 impl Entry {
     #[inline]
-    fn before(&self, other: &Entry) -> bool {
-        match self.key.cmp(&other.key) {
-            Ordering::Less => true,
-            Ordering::Greater => false,
-            Ordering::Equal => self.vertex < other.vertex,
+    fn new(key: Key, vertex: usize) -> Self {
+        Self {
+            k0: total_order_bits(key.0.to_bits() as i64),
+            k1: total_order_bits(key.1.to_bits() as i64),
+            vertex: vertex as u32,
         }
+    }
+
+    /// The key, bit for bit as it was given to [`Entry::new`].
+    #[inline]
+    fn key(&self) -> Key {
+        Key(
+            f64::from_bits(total_order_bits(self.k0) as u64),
+            f64::from_bits(total_order_bits(self.k1) as u64),
+        )
+    }
+
+    #[inline]
+    fn before(&self, other: &Entry) -> bool {
+        (self.k0, self.k1, self.vertex) < (other.k0, other.k1, other.vertex)
     }
 }
 
@@ -581,6 +606,46 @@ impl DStarLite {
         }
     }
 
+    /// The predecessor loop of an overconsistent expansion of `u` (now `g(u) = gu`)
+    /// in a pure search: `rhs(p) = min(rhs(p), c(p, u) + gu)`, then UpdateVertex on
+    /// the predecessors it lowered, the others being left as they are (on a pure
+    /// search UpdateVertex would re-key an unchanged vertex to the key it already
+    /// has). A pure search never raises a vertex, so `g(p) >= rhs(p)` throughout: a
+    /// lowered `p` is inconsistent and its key is `[rhs + h(s_start, p) + km; rhs]`,
+    /// smaller than the one it had on the queue, if any. This is
+    /// the general loop's UpdateVertex, unfolded, with the same arithmetic.
+    #[inline]
+    fn lower_predecessors<G: Graph>(&mut self, graph: &G, u: usize, gu: f64) {
+        let (goal, start, km, generation) = (self.goal, self.start, self.km, self.generation);
+        graph.for_each_predecessor(u, |p, c| {
+            if p == goal {
+                return;
+            }
+            let cand = c + gu;
+            let pn = &mut self.nodes[p];
+            if pn.stamp != generation {
+                *pn = Node {
+                    stamp: generation,
+                    ..FRESH
+                };
+            }
+            if cand < pn.rhs {
+                debug_assert!(pn.g > cand);
+                pn.rhs = cand;
+                let queued = pn.queued;
+                self.stats.vertex_updates += 1;
+                let key = Key(cand + graph.heuristic(start, p) + km, cand);
+                if queued {
+                    let at = self.place[p] as usize;
+                    self.heap[at] = Entry::new(key, p);
+                    self.sift_up(at);
+                } else {
+                    self.insert(p, key);
+                }
+            }
+        });
+    }
+
     /// ComputeShortestPath of the optimised version. Returns the cost from the start,
     /// `rhs(start)`, when the goal is reachable, `None` otherwise.
     pub fn compute_shortest_path<G: Graph>(&mut self, graph: &G) -> Option<f64> {
@@ -589,11 +654,11 @@ impl DStarLite {
             let s = self.node(self.start);
             let m = s.g.min(s.rhs);
             let start_key = Key(m + self.km, m);
-            if !(top.key.may_precede(&start_key) || s.rhs > s.g) {
+            let k_old = top.key();
+            if !(k_old.may_precede(&start_key) || s.rhs > s.g) {
                 break;
             }
             let u = top.vertex as usize;
-            let k_old = top.key;
             // A pure search's keys are current.
             let k_new = if self.pure {
                 k_old
@@ -611,23 +676,21 @@ impl DStarLite {
                 let gu = n.rhs;
                 self.node_mut(u).g = gu;
                 self.remove(u);
-                let (goal, pure) = (self.goal, self.pure);
-                graph.for_each_predecessor(u, |p, c| {
-                    let mut lowered = false;
-                    if p != goal {
-                        let cand = c + gu;
-                        let pn = self.node_mut(p);
-                        if cand < pn.rhs {
-                            pn.rhs = cand;
-                            lowered = true;
+                let goal = self.goal;
+                if self.pure {
+                    self.lower_predecessors(graph, u, gu);
+                } else {
+                    graph.for_each_predecessor(u, |p, c| {
+                        if p != goal {
+                            let cand = c + gu;
+                            let pn = self.node_mut(p);
+                            if cand < pn.rhs {
+                                pn.rhs = cand;
+                            }
                         }
-                    }
-                    // In a pure search UpdateVertex on an unchanged vertex re-keys it
-                    // to the key it already has: skipped.
-                    if lowered || !pure {
                         self.update_vertex(graph, p);
-                    }
-                });
+                    });
+                }
             } else {
                 self.stats.expanded += 1;
                 self.settled -= 1;
@@ -683,23 +746,20 @@ impl DStarLite {
 
     /// Smallest key on the queue (`[inf; inf]` when empty): U.TopKey().
     pub fn top_key(&self) -> Key {
-        self.heap.first().map_or(Key::INFINITE, |e| e.key)
+        self.heap.first().map_or(Key::INFINITE, Entry::key)
     }
 
     fn insert(&mut self, v: usize, key: Key) {
         self.node_mut(v).queued = true;
         let at = self.heap.len();
-        self.heap.push(Entry {
-            key,
-            vertex: v as u32,
-        });
+        self.heap.push(Entry::new(key, v));
         self.sift_up(at);
     }
 
     fn update(&mut self, v: usize, key: Key) {
         let at = self.place[v] as usize;
-        let old = self.heap[at].key;
-        self.heap[at].key = key;
+        let old = self.heap[at].key();
+        self.heap[at] = Entry::new(key, v);
         if key.lt(&old) {
             self.sift_up(at);
         } else {
@@ -991,9 +1051,47 @@ mod tests {
         }
         let mut last = Key(f64::NEG_INFINITY, 0.0);
         while let Some(top) = d.heap.first().copied() {
-            assert!(!top.key.lt(&last));
-            last = top.key;
+            assert!(!top.key().lt(&last));
+            last = top.key();
             d.remove(top.vertex as usize);
+        }
+    }
+
+    /// Entries order as `Key::cmp`, then the vertex, and give their key back bit for
+    /// bit, signed zeros, infinities and ties of either component included.
+    #[test]
+    fn entries_order_as_their_keys_then_their_vertices() {
+        let values = [
+            f64::NEG_INFINITY,
+            -1.5,
+            -0.0,
+            0.0,
+            f64::MIN_POSITIVE,
+            1.0,
+            1.0 + f64::EPSILON,
+            2.5e300,
+            f64::INFINITY,
+        ];
+        let mut entries = Vec::new();
+        for (i, &a) in values.iter().enumerate() {
+            for &b in &values[i % 3..] {
+                for v in [3, 0, 7] {
+                    entries.push((Key(a, b), v));
+                }
+            }
+        }
+        for &(ka, va) in &entries {
+            let ea = Entry::new(ka, va);
+            assert_eq!(ea.key().0.to_bits(), ka.0.to_bits());
+            assert_eq!(ea.key().1.to_bits(), ka.1.to_bits());
+            for &(kb, vb) in &entries {
+                let want = ka.cmp(&kb).then(va.cmp(&vb)) == Ordering::Less;
+                assert_eq!(
+                    ea.before(&Entry::new(kb, vb)),
+                    want,
+                    "{ka:?} {va} {kb:?} {vb}"
+                );
+            }
         }
     }
 
@@ -1022,7 +1120,7 @@ mod tests {
             .map(|v| {
                 let x = d.node(v);
                 let key = x.queued.then(|| {
-                    let k = d.heap[d.place[v] as usize].key;
+                    let k = d.heap[d.place[v] as usize].key();
                     (k.0.to_bits(), k.1.to_bits())
                 });
                 (x.g.to_bits(), x.rhs.to_bits(), key)
