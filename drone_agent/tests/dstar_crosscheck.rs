@@ -122,9 +122,13 @@ fn dstar_lite_on_a_hand_made_graph() {
         .sum();
     assert_eq!(walked, 8.0);
 
-    // The robot moves to 1 (km grows), and 1 -> 4 disappears.
+    // The robot moves to 1 (km grows), and 1 -> 4 disappears. Fed to the queue by
+    // hand: on a tree this small `repair` may take the change as a restart, which
+    // sets km back to 0.
     let ch = g.set(1, 4, f64::INFINITY);
-    let cost = d.repair(&g, 1, &[ch]);
+    d.move_start(&g, 1);
+    d.update_edges(&g, &[ch]);
+    let cost = d.compute_shortest_path(&g);
     assert_eq!(cost, Some(g.brute(1, 5)));
     assert_eq!(cost, Some(12.0));
     assert!(d.km() > 0.0);

@@ -169,13 +169,22 @@ pub enum Strategy {
 }
 
 /// Share of the search tree a batch of changes may invalidate before
-/// [`DStarLite::update_or_restart`] starts the search afresh instead of repairing.
+/// [`DStarLite::update_or_restart`] starts the search afresh instead of repairing:
+/// an eighth.
 ///
-/// Why this much: a repair expands every invalidated vertex twice (once to raise it to
-/// infinity, once to settle it again) and recomputes the lookahead of its predecessors
-/// over all their successors, several times the work a fresh search spends on a
-/// vertex, while a fresh search builds at most the whole tree again.
-pub const RESTART_SHARE: f64 = 0.25;
+/// Why this much: neither way may cost much more than a fresh search. A repair
+/// expands every invalidated vertex twice (once to raise it to infinity, once to
+/// settle it again) and recomputes the lookahead of its predecessors over all their
+/// successors, and the count before it walks the same vertices once more, while a
+/// fresh search builds about the tree again, once. If the count and the repair cost
+/// `r` fresh expansions per invalidated vertex and the count alone `q`, then with a
+/// share `s` the dearest repair costs about `s r` fresh searches and a restart
+/// `1 + s q`: the smaller `s`, the closer a restart comes to a fresh search, and the
+/// fewer changes are repaired. An eighth keeps both near one fresh search (`r` and
+/// `q` as measured in docs/BENCHMARKS.md, issue 19 item 1) and still repairs a wall
+/// sensed near the start, safety band included, on the planner's fields
+/// (`tests/deferred_edge_changes.rs`).
+pub const RESTART_SHARE: f64 = 1.0 / 8.0;
 
 /// Relative tolerance within which two first key components count as equal in
 /// [`DStarLite::compute_shortest_path`]'s stopping test: 1e-9.
@@ -556,10 +565,12 @@ impl DStarLite {
             }
             let gw = state(w).0;
             graph.for_each_predecessor(w, |p, c| {
-                let Some(rhs) = reachable(p) else { return };
-                if rhs != c + gw {
+                // Whether w supports p first: cheaper than the heuristic, and most
+                // predecessors rest on another vertex.
+                if state(p).1 != c + gw {
                     return;
                 }
+                let Some(rhs) = reachable(p) else { return };
                 let m = &mut flood[p];
                 if m.stamp != mark {
                     // Reached first now: none of its other supports was raised yet
@@ -1152,12 +1163,14 @@ mod tests {
 
     /// Beside a straight open corridor the tree rooted at the goal is a fan: a cell
     /// blocked next to the start invalidates a few vertices, one next to the goal most
-    /// of the tree. Either way the cost and path are a fresh search's.
+    /// of the tree. Either way the cost and path are a fresh search's. The corridor is
+    /// long enough for the few vertices invalidated near the start (11 of 296) to
+    /// stay under [`RESTART_SHARE`] of the tree.
     #[test]
     fn a_change_near_the_start_is_repaired_and_one_near_the_goal_restarts() {
-        let (w, h) = (60u32, 9u32);
-        let (start, goal) = (4 * 60 + 2, 4 * 60 + 57);
-        for (cell, want) in [((5, 4), Strategy::Repair), ((54, 4), Strategy::Restart)] {
+        let (w, h) = (300u32, 9u32);
+        let (start, goal) = (4 * 300 + 2, 4 * 300 + 297);
+        for (cell, want) in [((5, 4), Strategy::Repair), ((294, 4), Strategy::Restart)] {
             let mut map = field(w, h, &[]);
             let mut d = DStarLite::new(map.cost(), start, goal);
             d.compute_shortest_path(map.cost());
