@@ -541,10 +541,11 @@ impl DStarLite {
         raised.clear();
         for ch in changes {
             let u = ch.from;
+            // The support test before the heuristic, as below.
             if ch.new_cost > ch.old_cost
                 && flood[u].stamp != mark
+                && state(u).1 == ch.old_cost + state(ch.to).0
                 && let Some(rhs) = reachable(u)
-                && rhs == ch.old_cost + state(ch.to).0
             {
                 // Counted on the new costs: the dearer edges support nothing.
                 let k = supports(u, rhs);
