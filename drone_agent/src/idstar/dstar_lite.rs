@@ -34,6 +34,7 @@
 //! for bit, as a fresh search on the final costs.
 
 use std::cmp::Ordering;
+use std::sync::{Mutex, MutexGuard, PoisonError};
 
 /// A directed graph with non-negative edge costs over vertices `0..vertex_count()`.
 ///
@@ -242,6 +243,81 @@ impl Entry {
     }
 }
 
+/// The last path [`DStarLite::path`] returned, and from where on it still holds.
+#[derive(Clone, Debug, Default)]
+struct PathCache {
+    /// The path, start first, goal last.
+    cells: Vec<usize>,
+    /// `best[k]`: `c + g` of the step from `cells[k]` to `cells[k + 1]`, as found.
+    best: Vec<f64>,
+    /// Index in `cells` of each of its vertices (stale for the others: a position
+    /// counts only where `cells` holds the vertex there).
+    index: Vec<u32>,
+    /// Whether `cells` is a path of the current search at all (false after a reset).
+    live: bool,
+    /// From this index on, no vertex of `cells` has since had an edge change its cost
+    /// or a successor change its `g`, so each still goes on to the next: following
+    /// the path from any of them gives the rest of `cells`.
+    clean_from: usize,
+}
+
+/// [`PathCache`] behind a lock, so that [`DStarLite::path`] can keep it through
+/// `&self` while the search stays `Sync` (the planner is shared in an `Arc`); the
+/// lock is taken once per path, and never while the search is being mutated
+/// (`get_mut`).
+#[derive(Debug, Default)]
+struct SharedPathCache(Mutex<PathCache>);
+
+impl SharedPathCache {
+    fn lock(&self) -> MutexGuard<'_, PathCache> {
+        self.0.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    #[inline]
+    fn get_mut(&mut self) -> &mut PathCache {
+        self.0.get_mut().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+impl Clone for SharedPathCache {
+    fn clone(&self) -> Self {
+        Self(Mutex::new(self.lock().clone()))
+    }
+}
+
+impl PathCache {
+    #[inline]
+    fn position(&self, v: usize) -> Option<usize> {
+        let k = *self.index.get(v)? as usize;
+        (self.cells.get(k) == Some(&v)).then_some(k)
+    }
+
+    /// `v`'s choice of successor may have changed (an edge out of it changed).
+    #[inline]
+    fn touch(&mut self, v: usize) {
+        if self.live
+            && let Some(k) = self.position(v)
+        {
+            self.clean_from = self.clean_from.max(k + 1);
+        }
+    }
+
+    /// `g(s)` changed, and `c(v, s) + g(s)` is now `value`: `v`'s choice may change if
+    /// `s` was it, or if `s` now ties or beats it (a tie goes to the first successor
+    /// enumerated, so it counts too). While `v` is not touched, the step it chose
+    /// keeps its `c + g`, so `best` stays the value to beat.
+    #[inline]
+    fn touch_by(&mut self, v: usize, s: usize, value: f64) {
+        if self.live
+            && let Some(k) = self.position(v)
+            && k + 1 < self.cells.len()
+            && (self.cells[k + 1] == s || value <= self.best[k])
+        {
+            self.clean_from = self.clean_from.max(k + 1);
+        }
+    }
+}
+
 /// Incremental shortest paths from a moving start to a fixed goal (D* Lite).
 ///
 /// Typical use, as in the paper's main loop:
@@ -274,6 +350,9 @@ pub struct DStarLite {
     flood: Vec<FloodMark>,
     flood_generation: u32,
     flood_stack: Vec<usize>,
+    /// What [`DStarLite::path`] can reuse; written by `path` (hence the lock), marked
+    /// by whatever changes a `g` or an edge.
+    path_cache: SharedPathCache,
 }
 
 impl DStarLite {
@@ -295,6 +374,7 @@ impl DStarLite {
             flood: Vec::new(),
             flood_generation: 0,
             flood_stack: Vec::new(),
+            path_cache: SharedPathCache::default(),
         };
         d.reset(graph, start, goal);
         d
@@ -320,6 +400,7 @@ impl DStarLite {
         self.km = 0.0;
         self.stats = DStarStats::default();
         self.settled = 0;
+        self.path_cache.get_mut().live = false;
         self.pure = true;
         let h = graph.heuristic(start, goal);
         self.node_mut(goal).rhs = 0.0;
@@ -419,6 +500,7 @@ impl DStarLite {
             if u == self.goal || ch.old_cost == ch.new_cost {
                 continue;
             }
+            self.path_cache.get_mut().touch(u);
             let gv = self.node(v).g;
             if ch.old_cost > ch.new_cost {
                 let cand = ch.new_cost + gv;
@@ -661,6 +743,10 @@ impl DStarLite {
     /// ComputeShortestPath of the optimised version. Returns the cost from the start,
     /// `rhs(start)`, when the goal is reachable, `None` otherwise.
     pub fn compute_shortest_path<G: Graph>(&mut self, graph: &G) -> Option<f64> {
+        if self.pure {
+            // Its expansions do not mark the last path (to keep them lean): drop it.
+            self.path_cache.get_mut().live = false;
+        }
         while let Some(top) = self.heap.first().copied() {
             // CalculateKey(s_start), with h(s_start, s_start) = 0 (a precondition).
             let s = self.node(self.start);
@@ -693,6 +779,8 @@ impl DStarLite {
                     self.lower_predecessors(graph, u, gu);
                 } else {
                     graph.for_each_predecessor(u, |p, c| {
+                        // g(u) changed: p's choice of successor may change.
+                        self.path_cache.get_mut().touch_by(p, u, c + gu);
                         if p != goal {
                             let cand = c + gu;
                             let pn = self.node_mut(p);
@@ -710,6 +798,7 @@ impl DStarLite {
                 self.node_mut(u).g = f64::INFINITY;
                 let goal = self.goal;
                 graph.for_each_predecessor(u, |p, c| {
+                    self.path_cache.get_mut().touch_by(p, u, f64::INFINITY);
                     if self.node(p).rhs == c + g_old && p != goal {
                         self.recompute_rhs(graph, p);
                     }
@@ -727,15 +816,33 @@ impl DStarLite {
 
     /// The current least-cost path from the start to the goal, both included, found by
     /// following from each vertex the first successor minimising `c + g`; `None` when
-    /// the goal is unreachable. Call after [`DStarLite::compute_shortest_path`].
+    /// the goal is unreachable. Call after [`DStarLite::compute_shortest_path`], with
+    /// `graph` holding the costs the search was given (every change fed in).
+    ///
+    /// The last path returned is kept: where the walk reaches a vertex of it from
+    /// which nothing it rests on has changed since (no edge of those vertices, no `g`
+    /// of their successors), the rest of it is taken as it is, which is what following
+    /// it would give. So after a repair near the start only the part from the start
+    /// to past the change is walked.
     pub fn path<G: Graph>(&self, graph: &G) -> Option<Vec<usize>> {
         let mut out = vec![self.start];
         if !self.node(self.start).rhs.is_finite() {
             return None;
         }
+        let mut cache = self.path_cache.lock();
+        let clean_from = cache.live.then_some(cache.clean_from);
+        let mut best_of = Vec::new();
         let mut at = self.start;
         let limit = graph.vertex_count();
         while at != self.goal {
+            if let Some(from) = clean_from
+                && let Some(k) = cache.position(at)
+                && k >= from
+            {
+                out.extend_from_slice(&cache.cells[k + 1..]);
+                best_of.extend_from_slice(&cache.best[k..]);
+                break;
+            }
             let mut best = f64::INFINITY;
             let mut next = usize::MAX;
             graph.for_each_successor(at, |s, c| {
@@ -749,8 +856,20 @@ impl DStarLite {
                 return None;
             }
             out.push(next);
+            best_of.push(best);
             at = next;
         }
+        let cache = &mut *cache;
+        if cache.index.len() < limit {
+            cache.index.resize(limit, 0);
+        }
+        for (k, &v) in out.iter().enumerate() {
+            cache.index[v] = k as u32;
+        }
+        cache.cells.clone_from(&out);
+        cache.best = best_of;
+        cache.live = true;
+        cache.clean_from = 0;
         Some(out)
     }
 
@@ -1175,10 +1294,17 @@ mod tests {
             let mut map = field(w, h, &[]);
             let mut d = DStarLite::new(map.cost(), start, goal);
             d.compute_shortest_path(map.cost());
+            // Kept by `path`: the repair's path reuses what the change left of it.
+            let before = d.path(map.cost()).unwrap();
             let changes = map.apply_static(&[(field_model::Cell::new(cell.0, cell.1), true)]);
             let mut other = d.clone();
             assert_eq!(d.update_or_restart(map.cost(), start, &changes), want);
             let got = d.compute_shortest_path(map.cost());
+            if want == Strategy::Repair {
+                // The change touched the kept path near its start only.
+                let cache = d.path_cache.lock();
+                assert!(cache.live && cache.clean_from > 0 && cache.clean_from < before.len() / 2);
+            }
             // The strategy not taken, for comparison.
             match want {
                 Strategy::Repair => other.reset(map.cost(), start, goal),
@@ -1189,7 +1315,8 @@ mod tests {
             let want_cost = fresh.compute_shortest_path(map.cost());
             assert_eq!(got.map(f64::to_bits), want_cost.map(f64::to_bits));
             assert_eq!(via_other.map(f64::to_bits), want_cost.map(f64::to_bits));
-            assert_eq!(d.path(map.cost()), fresh.path(map.cost()));
+            let path = d.path(map.cost()).unwrap();
+            assert_eq!(Some(&path), fresh.path(map.cost()).as_ref());
             assert_eq!(other.path(map.cost()), fresh.path(map.cost()));
         }
     }
