@@ -23,7 +23,8 @@
 //! dense: one 24-byte record per vertex (`g`, `rhs`, generation stamp, whether queued)
 //! and an indexed binary heap whose places are kept apart (4 bytes per vertex), so a
 //! 1000 x 1000 grid costs 28 MB and no hashing (and 8 MB more of scratch once
-//! [`DStarLite::invalidated`] has run).
+//! [`DStarLite::invalidated`] has run, 4 MB once [`DStarLite::path`] has: the
+//! position of each vertex of the path it keeps).
 //! [`DStarLite::reset`] starts a new search in O(1) by bumping the generation stamp.
 //!
 //! Ties are broken deterministically: the queue orders by key, then by vertex index; a
