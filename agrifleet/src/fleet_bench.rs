@@ -249,13 +249,14 @@ fn table(args: &FleetBenchArgs, rows: &[Row]) -> Result<String> {
     )?;
     writeln!(
         t,
-        "| UAVs | outcome | coverage | collisions | sim s | wall s | wall s per sim s | \
-         messages | messages per wall s | agent peak RSS, MiB (median / max) | agent anon, \
-         MiB (median / max) | coordinator peak RSS / anon, MiB |"
+        "| UAVs | outcome | coverage | collisions | min clearance / margin, m | min separation \
+         / radius, m | sim s | wall s | wall s per sim s | messages | messages per wall s | \
+         agent peak RSS, MiB (median / max) | agent anon, MiB (median / max) | coordinator \
+         peak RSS / anon, MiB |"
     )?;
     writeln!(
         t,
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     )?;
     for row in rows {
         let r = row.report()?;
@@ -266,13 +267,19 @@ fn table(args: &FleetBenchArgs, rows: &[Row]) -> Result<String> {
             })
         };
         let one = |v: Option<u64>| v.map_or("-".into(), |k| format!("{:.1}", mib(k)));
+        let metres = |v: Option<f64>| v.map_or("-".into(), |m| format!("{m:.2}"));
         writeln!(
             t,
-            "| {} | {} | {:.4} | {} | {:.1} | {:.1} | {:.3} | {} | {:.0} | {} | {} | {} / {} |",
+            "| {} | {} | {:.4} | {} | {} / {} | {} / {} | {:.1} | {:.1} | {:.3} | {} | {:.0} | {} | \
+             {} | {} / {} |",
             row.uavs,
             r.outcome,
             r.coverage_fraction,
             r.collisions,
+            metres(r.min_clearance_m),
+            r.margin_m,
+            metres(r.min_separation_m),
+            r.separation_radius_m,
             r.sim_duration_s,
             f.wall_s,
             f.wall_s / r.sim_duration_s.max(f64::MIN_POSITIVE),
@@ -302,6 +309,8 @@ fn row_json(row: &Row) -> Result<Value> {
         "collisions": r.collisions,
         "min_clearance_m": r.min_clearance_m,
         "min_separation_m": r.min_separation_m,
+        "margin_m": r.margin_m,
+        "separation_radius_m": r.separation_radius_m,
         "sim_s": r.sim_duration_s,
         "ticks": r.ticks,
         "wall_s": f.wall_s,
