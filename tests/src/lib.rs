@@ -346,6 +346,25 @@ impl OrchardFleet<'_> {
         self.spawn(log_name, &args)
     }
 
+    /// Flies the orchard to its end, as fast as it computes, recording `log` (an
+    /// earlier mission whose log a test replays onto a later one); `extra` goes to
+    /// every process. Agents log to `earlier-<id>.log`.
+    pub fn fly_earlier(&self, log: &str, extra: &[&str]) {
+        let mut args = vec!["--time-factor", "inf", "--log", log];
+        args.extend_from_slice(extra);
+        let mut c = self.coordinator(&args);
+        let mut agents: Vec<Child> = (0..3)
+            .map(|u| self.agent(u, &format!("earlier-{u}"), extra))
+            .collect();
+        assert!(
+            wait_status(&mut c, Duration::from_secs(300)).is_some_and(|s| s.success()),
+            "the earlier mission failed"
+        );
+        for a in &mut agents {
+            let _ = wait_status(a, Duration::from_secs(30));
+        }
+    }
+
     /// Waits (at most 60 s) until `n` agents joined the coordinator, failing at once,
     /// with its log, if it exits first.
     pub fn wait_joined(&self, coordinator: &mut Child, n: usize) {

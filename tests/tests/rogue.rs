@@ -327,15 +327,7 @@ fn forgeries_and_a_replayed_log_change_nothing_over_plain_zenoh() {
         fleet: fleet_name,
         endpoint: &endpoint,
     };
-    let mut c = f.coordinator(&["--time-factor", "inf", "--log", "earlier.mcap"]);
-    let mut agents: Vec<Child> = (0..3).map(|u| f.agent(u, &format!("a{u}"), &[])).collect();
-    assert!(
-        wait_status(&mut c, Duration::from_secs(300)).is_some_and(|s| s.success()),
-        "the earlier mission failed"
-    );
-    for a in &mut agents {
-        let _ = wait_status(a, Duration::from_secs(30));
-    }
+    f.fly_earlier("earlier.mcap", &[]);
 
     // The live mission, at the scenario's pace, with the rogue on its router.
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
@@ -550,15 +542,7 @@ fn a_log_replayed_before_the_start_admits_no_absent_uav() {
         fleet: fleet_name,
         endpoint: &endpoint,
     };
-    let mut c = f.coordinator(&["--time-factor", "inf", "--log", "earlier.mcap"]);
-    let mut agents: Vec<Child> = (0..3).map(|u| f.agent(u, &format!("a{u}"), &[])).collect();
-    assert!(
-        wait_status(&mut c, Duration::from_secs(300)).is_some_and(|s| s.success()),
-        "the earlier mission failed"
-    );
-    for a in &mut agents {
-        let _ = wait_status(a, Duration::from_secs(30));
-    }
+    f.fly_earlier("earlier.mcap", &[]);
 
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let f = OrchardFleet {

@@ -282,24 +282,7 @@ fn a_replayed_log_and_a_captured_identity_change_nothing_in_a_keyed_fleet() {
         fleet: fleet_name,
         endpoint: &endpoint,
     };
-    let mut c = f.coordinator(&[
-        "--keys",
-        "keys",
-        "--time-factor",
-        "inf",
-        "--log",
-        "earlier.mcap",
-    ]);
-    let mut agents: Vec<_> = (0..3)
-        .map(|u| f.agent(u, &format!("earlier-{u}"), &keyed))
-        .collect();
-    assert!(
-        wait_status(&mut c, Duration::from_secs(300)).is_some_and(|s| s.success()),
-        "the earlier mission failed"
-    );
-    for a in &mut agents {
-        let _ = wait_status(a, Duration::from_secs(30));
-    }
+    f.fly_earlier("earlier.mcap", &keyed);
 
     // The live mission, at the scenario's pace so the replay overlaps it.
     let endpoint = format!("quic/127.0.0.1:{}", free_port());
