@@ -346,6 +346,35 @@ impl OrchardFleet<'_> {
         self.spawn(log_name, &args)
     }
 
+    /// Starts `agrifleet replay log` onto this fleet's endpoint as a client, with
+    /// `extra` arguments; it prints to `replay.out` and logs to `replay.log`.
+    pub fn replay(&self, log: &str, extra: &[&str]) -> Child {
+        let mut args = vec![
+            "replay",
+            log,
+            "--fleet",
+            self.fleet,
+            "--mode",
+            "client",
+            "--connect",
+            self.endpoint,
+        ];
+        args.extend_from_slice(extra);
+        let file = |n: &str| std::fs::File::create(self.dir.join(n)).expect("a log file");
+        Command::new(agrifleet_bin())
+            .args(&args)
+            .current_dir(self.dir)
+            .stdout(file("replay.out"))
+            .stderr(file("replay.log"))
+            .spawn()
+            .unwrap_or_else(|e| panic!("replay starts: {e}"))
+    }
+
+    /// The text of `name` in the fleet's folder (a process log), empty if none.
+    pub fn read(&self, name: &str) -> String {
+        std::fs::read_to_string(self.dir.join(name)).unwrap_or_default()
+    }
+
     /// Flies the orchard to its end, as fast as it computes, recording `log` (an
     /// earlier mission whose log a test replays onto a later one); `extra` goes to
     /// every process. Agents log to `earlier-<id>.log`.

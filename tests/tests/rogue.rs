@@ -346,24 +346,7 @@ fn forgeries_and_a_replayed_log_change_nothing_over_plain_zenoh() {
         .expect("the rogue connects: the plain bus lets anyone in");
     let sub = rogue.subscribe(&topic::all(&fleet)).expect("subscribes");
     let mut heard = overhear_start(&sub, &mut coordinator, dir.path());
-    let replay = Command::new(agrifleet_bin())
-        .args([
-            "replay",
-            "earlier.mcap",
-            "--fleet",
-            fleet_name,
-            "--mode",
-            "client",
-            "--connect",
-            &endpoint,
-            "--delay",
-            "0.2",
-        ])
-        .current_dir(dir.path())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(dir.path().join("replay.log")).expect("log"))
-        .spawn()
-        .expect("replay starts");
+    let replay = f.replay("earlier.mcap", &["--delay", "0.2"]);
     let status = harass(&sub, &mut coordinator, &mut heard, |h| {
         forge_plain(rogue.as_ref(), &fleet, h)
     });
@@ -373,17 +356,17 @@ fn forgeries_and_a_replayed_log_change_nothing_over_plain_zenoh() {
     for a in &mut agents {
         let _ = wait_status(a, Duration::from_secs(30));
     }
-    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    let read = |n: &str| f.read(n);
     assert!(
         status.success(),
         "the live mission failed:\n{}\nuav-0:\n{}",
         read("coordinator.log"),
         read("uav-0.log")
     );
-    let replayed = std::fs::read_to_string(dir.path().join("replay.log")).unwrap_or_default();
+    let (said, replayed) = (f.read("replay.out"), f.read("replay.log"));
     assert!(
-        !replayed.contains("error"),
-        "the replay did not run:\n{replayed}"
+        said.contains("replaying") && !replayed.contains("error"),
+        "the replay did not run:\n{said}\n{replayed}"
     );
 
     assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
@@ -558,24 +541,8 @@ fn a_log_replayed_before_the_start_admits_no_absent_uav() {
         "--wait",
         "120",
     ]);
-    let mut replay = Command::new(agrifleet_bin())
-        .args([
-            "replay",
-            "earlier.mcap",
-            "--fleet",
-            fleet_name,
-            "--mode",
-            "client",
-            "--connect",
-            &endpoint,
-            "--fast",
-        ])
-        .current_dir(dir.path())
-        .stdout(std::fs::File::create(dir.path().join("replay.out")).expect("out"))
-        .stderr(std::fs::File::create(dir.path().join("replay.log")).expect("log"))
-        .spawn()
-        .expect("replay starts");
-    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    let mut replay = f.replay("earlier.mcap", &["--fast"]);
+    let read = |n: &str| f.read(n);
     let status = wait_status(&mut replay, Duration::from_secs(120)).expect("the replay ends");
     assert!(
         status.success(),

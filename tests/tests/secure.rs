@@ -303,26 +303,7 @@ fn a_replayed_log_and_a_captured_identity_change_nothing_in_a_keyed_fleet() {
         .map(|u| f.agent(u, &format!("uav-{u}"), &keyed))
         .collect();
     f.wait_joined(&mut coordinator, 3);
-    let mut replay = std::process::Command::new(agrifleet_tests::agrifleet_bin())
-        .args([
-            "replay",
-            "earlier.mcap",
-            "--fleet",
-            fleet_name,
-            "--keys",
-            "keys",
-            "--mode",
-            "client",
-            "--connect",
-            &endpoint,
-            "--delay",
-            "0.2",
-        ])
-        .current_dir(dir.path())
-        .stdout(std::fs::File::create(dir.path().join("replay.out")).expect("out"))
-        .stderr(std::fs::File::create(dir.path().join("replay.log")).expect("log"))
-        .spawn()
-        .expect("replay starts");
+    let mut replay = f.replay("earlier.mcap", &["--keys", "keys", "--delay", "0.2"]);
     let captured = session(dir.path(), "uav-1", &endpoint);
     let forged = [topic::telemetry(&fleet, 0), topic::plan(&fleet, 1)];
     let deadline = std::time::Instant::now() + Duration::from_secs(300);
@@ -344,7 +325,7 @@ fn a_replayed_log_and_a_captured_identity_change_nothing_in_a_keyed_fleet() {
     for a in &mut agents {
         let _ = wait_status(a, Duration::from_secs(30));
     }
-    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    let read = |n: &str| f.read(n);
     assert!(
         status.success(),
         "the live mission failed:\n{}",
