@@ -313,6 +313,20 @@ const PLAIN_REASONS: &[&str] = &[
     "repeated",
 ];
 
+/// Flies an earlier mission of `fleet` in `dir` on an endpoint of its own, recording
+/// `earlier.mcap` (the log a test replays), and returns a fresh endpoint for the live
+/// one.
+fn after_an_earlier_mission(dir: &Path, fleet: &str) -> String {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    OrchardFleet {
+        dir,
+        fleet,
+        endpoint: &endpoint,
+    }
+    .fly_earlier("earlier.mcap", &[]);
+    format!("tcp/127.0.0.1:{}", free_port())
+}
+
 #[test]
 fn forgeries_and_a_replayed_log_change_nothing_over_plain_zenoh() {
     let dir = scratch("rogue-zenoh");
@@ -320,17 +334,8 @@ fn forgeries_and_a_replayed_log_change_nothing_over_plain_zenoh() {
     let fleet = FleetId::new(fleet_name).expect("valid");
     let scenario = orchard();
 
-    // An earlier mission of the same fleet: its log is what gets replayed.
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let f = OrchardFleet {
-        dir: dir.path(),
-        fleet: fleet_name,
-        endpoint: &endpoint,
-    };
-    f.fly_earlier("earlier.mcap", &[]);
-
     // The live mission, at the scenario's pace, with the rogue on its router.
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = after_an_earlier_mission(dir.path(), fleet_name);
     let f = OrchardFleet {
         dir: dir.path(),
         fleet: fleet_name,
@@ -519,15 +524,7 @@ fn a_log_replayed_before_the_start_admits_no_absent_uav() {
     let dir = scratch("rogue-hellos");
     let fleet_name = "rogue-hellos";
     let scenario = orchard();
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let f = OrchardFleet {
-        dir: dir.path(),
-        fleet: fleet_name,
-        endpoint: &endpoint,
-    };
-    f.fly_earlier("earlier.mcap", &[]);
-
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = after_an_earlier_mission(dir.path(), fleet_name);
     let f = OrchardFleet {
         dir: dir.path(),
         fleet: fleet_name,
