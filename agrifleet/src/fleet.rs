@@ -6,7 +6,7 @@ use crate::cli::{AgentArgs, BusArgs, CoordinatorArgs, TransportArg, UpArgs, Zeno
 use anyhow::{Context, Result, anyhow, bail};
 use protocol::auth::FleetKey;
 use protocol::guard::{EpochRule, Guard};
-use protocol::msg::{Body, MissionPhase};
+use protocol::msg::{AgentHello, Body, MissionPhase, Stamper, UavId};
 use protocol::topic::{self, FleetId};
 use protocol::transport::iceoryx2::IceoryxOptions;
 use protocol::transport::zenoh::{ZenohMode, ZenohOptions};
@@ -288,7 +288,7 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
         Some(s) => s,
         None => {
             tracing::info!("waiting for the coordinator's scenario");
-            fetch_scenario(bus.as_ref(), &fleet, &identity, key.clone(), wait)?
+            fetch_scenario(bus.as_ref(), &fleet, args.id, key.clone(), wait)?
         }
     };
     let mut cfg = drone_agent::run::AgentRunConfig::new(scenario, args.id, fleet);
@@ -322,31 +322,75 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
 /// An agent's exit status after its failsafe landed it (the coordinator was lost).
 pub const FAILSAFE_EXIT: u8 = 3;
 
-/// Waits for the scenario text the coordinator publishes while it waits for agents.
-/// The text passes the same checks as every message (a scenario text has no bounds
-/// to check yet): sealed with the fleet key if there is one, this fleet's, from the
-/// coordinator on the scenario topic.
+/// Asks the coordinator for the scenario: says hello (with a nonce of its own) until
+/// the coordinator's welcome to that nonce names the mission's epoch, then takes the
+/// scenario text the coordinator repeats while it waits for agents, of that epoch
+/// only, so a replayed log's scenario is never taken. Every message passes the same
+/// checks as on the mission (a scenario text has no bounds to check yet): sealed with
+/// the fleet key if there is one, this fleet's, from the coordinator on its topic.
 fn fetch_scenario(
     bus: &dyn Transport,
     fleet: &FleetId,
-    identity: &str,
+    uav: UavId,
     key: Option<FleetKey>,
     wait: Duration,
 ) -> Result<Scenario> {
-    let sub = bus.subscribe(&topic::scenario(fleet).as_pattern())?;
-    let mut guard = Guard::new(fleet, identity, None, key, EpochRule::FromCoordinator);
+    let identity = topic::sender::uav(uav);
+    let sub = transport::subscribe_many(
+        bus,
+        &[
+            topic::scenario(fleet).as_pattern(),
+            topic::welcome(fleet, uav).as_pattern(),
+        ],
+    )?;
+    let nonce = protocol::msg::random_id();
+    let mut guard = Guard::new(
+        fleet,
+        &identity,
+        None,
+        key.clone(),
+        EpochRule::FromWelcome { nonce },
+    );
+    let mut stamper = Stamper::new(fleet, &identity)?;
+    let hello_topic = topic::hello(fleet, uav);
     let deadline = Instant::now() + wait;
+    let mut last_hello: Option<Instant> = None;
     while Instant::now() < deadline {
-        if let Some(d) = sub.recv_timeout(Duration::from_millis(200))?
-            && let Some(env) = guard.admit(&d.topic, &d.payload)
-            && let Body::ScenarioText(s) = env.body
+        if guard.epoch().is_none()
+            && last_hello.is_none_or(|t| t.elapsed() >= Duration::from_millis(500))
         {
-            return Scenario::parse(&s.text, &s.origin)
-                .with_context(|| format!("the coordinator's scenario {}", s.origin));
+            let hello = AgentHello {
+                uav,
+                pid: std::process::id(),
+                host: String::new(),
+                software_version: env!("CARGO_PKG_VERSION").to_string(),
+                position: None,
+                nonce,
+            };
+            let mut bytes = protocol::codec::encode(&stamper.stamp(0.0, hello))?;
+            if let Some(k) = &key {
+                k.seal(&mut bytes);
+            }
+            bus.publish(&hello_topic, &bytes)?;
+            last_hello = Some(Instant::now());
+        }
+        let Some(d) = sub.recv_timeout(Duration::from_millis(100))? else {
+            continue;
+        };
+        // What came before the welcome is checked once it has named the epoch.
+        let mut taken: Vec<_> = guard.admit(&d.topic, &d.payload).into_iter().collect();
+        for (t, p) in guard.take_pending() {
+            taken.extend(guard.admit(&t, &p));
+        }
+        for env in taken {
+            if let Body::ScenarioText(s) = env.body {
+                return Scenario::parse(&s.text, &s.origin)
+                    .with_context(|| format!("the coordinator's scenario {}", s.origin));
+            }
         }
     }
     Err(anyhow!(
-        "no scenario from the coordinator of fleet {fleet} within {wait:?}"
+        "no welcome and scenario from the coordinator of fleet {fleet} within {wait:?}"
     ))
 }
 

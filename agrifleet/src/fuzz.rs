@@ -29,7 +29,7 @@ use protocol::msg::{
     Header, MessageKind, MessageRef, MissionPhase, MissionStatus, MissionSummary, ObstacleMotion,
     ObstacleReport, PROTOCOL_VERSION, PeerFix, Plan, PlanReason, PlanningRecord, Point, Region,
     ReportApplied, RowSpan, ScenarioText, Step, StepDone, Telemetry, UavCoverage, UavId,
-    UavSummary,
+    UavSummary, Welcome,
 };
 use protocol::topic::{self, FleetId, sender};
 use rand::rngs::ChaCha8Rng;
@@ -404,10 +404,17 @@ impl World {
                 host: "fuzz".into(),
                 software_version: env!("CARGO_PKG_VERSION").into(),
                 position: None,
+                nonce: u64::from(u),
             };
             hellos.push(w.envelope(&sender::uav(u), 0, 0.0, hello.into()));
         }
         w.hand_to_mission(&hellos)?;
+        // The coordinator welcomes uav-0's hello: its node takes the epoch from it.
+        let welcome = Welcome {
+            uav: 0,
+            nonce: w.node.nonce(),
+        };
+        w.hand_to_node(vec![(0.0, welcome.into())])?;
         // The node hears its peers' hellos too: each sender's window opens on a
         // message of the fleet, not on the fuzz's first.
         for env in &hellos[1..] {
@@ -746,7 +753,7 @@ struct Ctx {
 }
 
 /// Message types by weight: the ones with the most handling behind them more often.
-const KINDS: [(MessageKind, u32); 12] = [
+const KINDS: [(MessageKind, u32); 13] = [
     (MessageKind::AgentHello, 1),
     (MessageKind::Plan, 2),
     (MessageKind::Telemetry, 4),
@@ -759,6 +766,7 @@ const KINDS: [(MessageKind, u32); 12] = [
     (MessageKind::MissionStatus, 1),
     (MessageKind::PlanningRecord, 1),
     (MessageKind::ScenarioText, 1),
+    (MessageKind::Welcome, 1),
 ];
 
 /// The seeded message generator.
@@ -1004,6 +1012,7 @@ impl Gen {
                 host: self.text(wild),
                 software_version: self.text(wild),
                 position: self.rng.random_bool(0.7).then(|| self.point(c, wild)),
+                nonce: self.rng.random(),
             }
             .into(),
             MessageKind::Plan => {
@@ -1129,6 +1138,11 @@ impl Gen {
             MessageKind::ScenarioText => ScenarioText {
                 origin: self.text(wild),
                 text: self.text(wild),
+            }
+            .into(),
+            MessageKind::Welcome => Welcome {
+                uav: self.uav(c, wild),
+                nonce: self.rng.random(),
             }
             .into(),
         }

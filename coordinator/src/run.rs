@@ -11,7 +11,7 @@ use crate::mission::{Host, Input, Mission, MissionError, Outputs, RunFigures};
 use protocol::auth::FleetKey;
 use protocol::guard::{Bounds, DropReason, Drops, EpochRule, Guard};
 use protocol::log::{Recorder, RecorderHandle, RecorderOptions};
-use protocol::msg::{Body, MissionPhase, MissionStatus, ScenarioText, UavId};
+use protocol::msg::{Body, Envelope, MissionPhase, MissionStatus, ScenarioText, UavId, Welcome};
 use protocol::topic::{self, FleetId, sender};
 use protocol::transport::{LivelinessEvent, LivelinessWatch, Outbox, Subscription, Transport};
 use std::collections::BTreeMap;
@@ -103,13 +103,7 @@ impl CoordinatorRunConfig {
 
 /// A fresh mission epoch: random, never 0 (0 means "none yet" on an agent's hello).
 pub fn draw_epoch() -> u64 {
-    use rand::RngExt;
-    loop {
-        let e: u64 = rand::rng().random();
-        if e != 0 {
-            return e;
-        }
-    }
+    protocol::msg::random_id()
 }
 
 /// The default lock-step tick: a quarter of the time a UAV takes to cross a cell, at
@@ -231,7 +225,7 @@ pub fn run(
         wall_start.elapsed().as_secs_f64(),
         drops(&bus, cfg),
     )?;
-    bus.drain(&mut mission, cfg)?;
+    bus.drain(&mut mission, &mut out, cfg)?;
     let dropped = drops(&bus, cfg);
     if !dropped.is_empty() {
         tracing::warn!(
@@ -366,6 +360,7 @@ impl Bus {
             topic::planning(fleet, sender::COORDINATOR)?,
         ];
         later.extend((0..uavs).map(|u| topic::plan(fleet, u as UavId)));
+        later.extend((0..uavs).map(|u| topic::welcome(fleet, u as UavId)));
         for t in &later {
             transport.advertise(t)?;
         }
@@ -388,15 +383,43 @@ impl Bus {
     }
 
     /// The next message as a mission input, waiting at most `timeout`; `None` when
-    /// nothing (or nothing the mission takes) came.
-    fn recv(&mut self, timeout: Duration) -> Result<Option<Input>, RunError> {
+    /// nothing (or nothing the mission takes) came. A hello is welcomed first.
+    fn recv(&mut self, out: &mut Outbox, timeout: Duration) -> Result<Option<Input>, RunError> {
+        let Some(env) = self.next(out, timeout)? else {
+            return Ok(None);
+        };
+        Ok(Input::from_envelope(env))
+    }
+
+    /// The next message that passes the guard, waiting at most `timeout`. A hello of
+    /// no epoch (its agent has not been welcomed) is answered with a welcome naming
+    /// the epoch, addressed to the hello's nonce: an agent takes its epoch from that
+    /// welcome only, so a replayed log's coordinator cannot give it another. A
+    /// replayed hello gets a welcome no live agent takes.
+    fn next(&mut self, out: &mut Outbox, timeout: Duration) -> Result<Option<Envelope>, RunError> {
         let Some(d) = self.inputs.recv_timeout(timeout)? else {
             return Ok(None);
         };
-        Ok(self
-            .guard
-            .admit(&d.topic, &d.payload)
-            .and_then(Input::from_envelope))
+        let Some(env) = self.guard.admit(&d.topic, &d.payload) else {
+            return Ok(None);
+        };
+        if env.header.epoch == 0
+            && let Body::AgentHello(h) = &env.body
+        {
+            tracing::debug!(
+                uav = h.uav,
+                nonce = format!("{:#x}", h.nonce),
+                "welcoming a hello"
+            );
+            out.send(
+                env.header.sim_time_s,
+                Welcome {
+                    uav: h.uav,
+                    nonce: h.nonce,
+                },
+            )?;
+        }
+        Ok(Some(env))
     }
 
     /// UAVs whose liveliness token vanished since the last call.
@@ -501,16 +524,13 @@ impl Bus {
                     format!("hello from {}", missing.join(", ")),
                 ));
             }
-            let Some(d) = self.inputs.recv_timeout(Duration::from_millis(100))? else {
-                continue;
-            };
-            let Some(env) = self.guard.admit(&d.topic, &d.payload) else {
+            let Some(env) = self.next(out, Duration::from_millis(100))? else {
                 continue;
             };
             // A hello counts once it names this mission's epoch, that is once its agent
-            // has heard this coordinator (the scenario above, every 500 ms). One of
-            // epoch 0 may be a hello of another mission, replayed from its log; a live
-            // agent repeats its hello until the first clock, and the next names it.
+            // has been welcomed (by [`Bus::next`]). One of epoch 0 may be a hello of
+            // another mission, replayed from its log; a live agent says hello again at
+            // once when welcomed, and that one names the epoch.
             if env.header.epoch == 0 {
                 tracing::debug!(sender = ?env.header.sender, "a hello without the epoch: waiting for the next");
                 continue;
@@ -547,7 +567,7 @@ impl Bus {
                 mission.drop_stragglers();
                 break;
             }
-            if let Some(input) = self.recv(Duration::from_millis(20))? {
+            if let Some(input) = self.recv(out, Duration::from_millis(20))? {
                 mission.handle(input);
             }
         }
@@ -557,7 +577,12 @@ impl Bus {
     /// Waits (at most the drain timeout) for every agent's last telemetry. An agent's
     /// last telemetry may still be queued when its token vanishes: a vanished agent
     /// gets a short grace before it is taken as gone.
-    fn drain(&mut self, mission: &mut Mission, cfg: &CoordinatorRunConfig) -> Result<(), RunError> {
+    fn drain(
+        &mut self,
+        mission: &mut Mission,
+        out: &mut Outbox,
+        cfg: &CoordinatorRunConfig,
+    ) -> Result<(), RunError> {
         let drain_start = Instant::now();
         let mut vanished_at: BTreeMap<UavId, Instant> = BTreeMap::new();
         let grace = Duration::from_millis(500);
@@ -572,7 +597,7 @@ impl Bus {
             for u in self.vanished()? {
                 vanished_at.entry(u).or_insert_with(Instant::now);
             }
-            if let Some(input @ Input::Telemetry(_)) = self.recv(Duration::from_millis(20))? {
+            if let Some(input @ Input::Telemetry(_)) = self.recv(out, Duration::from_millis(20))? {
                 mission.handle(input);
             }
         }

@@ -260,9 +260,9 @@ fn fly(
                 topic::all_obstacles(fleet),
                 topic::field_update(fleet).as_pattern(),
                 topic::status(fleet).as_pattern(),
-                // The scenario the coordinator repeats while it waits for hellos: it
-                // names the mission's epoch, which the agent's hellos must carry.
-                topic::scenario(fleet).as_pattern(),
+                // The coordinator's answer to this agent's hellos: it names the
+                // mission's epoch, which the next hello carries.
+                topic::welcome(fleet, me).as_pattern(),
             ],
         )?,
         peers: transport.subscribe_polled(&topic::all_telemetry(fleet))?,
@@ -315,8 +315,12 @@ fn fly(
         if stop.load(Ordering::Relaxed) {
             return Err(RunError::Stopped);
         }
-        // Hello until the coordinator's first tick arrives.
-        if node.wants_hello() && last_hello.is_none_or(|t| t.elapsed() >= cfg.hello_period) {
+        // Hello until the coordinator's first tick arrives; at once when its welcome
+        // has come (the coordinator admits the UAV on a hello naming the epoch).
+        if node.wants_hello()
+            && (last_hello.is_none_or(|t| t.elapsed() >= cfg.hello_period)
+                || node.welcomed_since_hello())
+        {
             node.hello(bus, std::process::id(), hostname())?;
             last_hello = Some(Instant::now());
         }

@@ -12,7 +12,7 @@
 use coordinator::mission::{Inline, Input, Mission, MissionError, MissionReport, RunFigures};
 use drone_agent::node::{AgentNode, Failsafe, NodeError};
 use drone_agent::run::AgentRunConfig;
-use protocol::msg::{Body, Envelope, Stamper};
+use protocol::msg::{Body, Envelope, Stamper, Welcome};
 use protocol::topic::{FleetId, sender};
 
 /// The harness mission's epoch: any but 0 (a real coordinator draws one).
@@ -135,6 +135,16 @@ impl Harness {
             a.hello(&mut hellos, 0, "harness".into())?;
         }
         self.deliver_to_mission(&hellos)?;
+        // The coordinator welcomes each hello on its UAV's own topic: the agent takes
+        // the epoch from the welcome to its nonce.
+        for a in &mut self.agents {
+            let welcome = Welcome {
+                uav: a.uav(),
+                nonce: a.nonce(),
+            };
+            let (topic, bytes) = wire(&self.coordinator.stamp(0.0, welcome))?;
+            a.accept(&topic, &bytes);
+        }
         let mut out = Vec::new();
         self.mission.start(&mut out, &Inline)?;
         self.deliver_to_agents(out)?;

@@ -74,6 +74,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 host: "sample".into(),
                 software_version: env!("CARGO_PKG_VERSION").into(),
                 position: Some([0.5, f64::from(u) * 6.0]),
+                nonce: u64::from(u) + 1,
             },
         )?);
     }

@@ -12,8 +12,10 @@
 //!    sender and the body's ids give: a UAV's telemetry says its own id, a plan
 //!    comes from the coordinator on that UAV's topic;
 //! 5. the mission epoch ([`crate::msg::Header::epoch`]): the coordinator's own, or for
-//!    an agent the one it took from the coordinator's first message; a replayed log
-//!    or an earlier mission carries another;
+//!    an agent the one of the coordinator's [`crate::msg::Welcome`] that repeats its
+//!    hello's nonce; a replayed log or an earlier mission carries another. What an
+//!    agent hears before that welcome cannot be checked yet: it is kept (at most
+//!    [`PENDING_MAX`] messages) and checked once the epoch is known;
 //! 6. the body: consistent ([`crate::msg::Body::validate`]) and inside the mission's
 //!    [`Bounds`] (cells and spans inside the grid, positions near the field, UAV ids
 //!    inside the fleet, lists no longer than the fleet or the grid allow);
@@ -26,7 +28,7 @@
 //! flood cannot fill the log.
 
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::fmt;
 
 use crate::auth::FleetKey;
@@ -40,6 +42,10 @@ pub const SEQ_WINDOW: u64 = 1024;
 /// How far ahead of the highest sequence number seen of a sender the next may jump
 /// (messages a receiver does not subscribe to leave gaps; a forger would jump).
 pub const SEQ_MAX_JUMP: u64 = 1 << 32;
+
+/// How many messages an agent keeps unchecked until the coordinator's welcome names
+/// the epoch (a live coordinator sends it a scenario text every 500 ms meanwhile).
+pub const PENDING_MAX: usize = 256;
 
 /// Why a message was dropped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -66,11 +72,14 @@ pub enum DropReason {
     /// fleet identity publishing where its certificate may not (counted by the
     /// coordinator, whose process is the router).
     AccessDenied,
+    /// Came before the coordinator's welcome named the epoch, past the
+    /// [`PENDING_MAX`] kept until then: never checked.
+    Unverified,
 }
 
 impl DropReason {
     /// Every reason, in report order.
-    pub const ALL: [DropReason; 9] = [
+    pub const ALL: [DropReason; 10] = [
         DropReason::BadTag,
         DropReason::Undecodable,
         DropReason::ForeignFleet,
@@ -80,6 +89,7 @@ impl DropReason {
         DropReason::Repeated,
         DropReason::OutOfWindow,
         DropReason::AccessDenied,
+        DropReason::Unverified,
     ];
 
     /// The reason's name in reports ("bad_tag", ...).
@@ -94,6 +104,7 @@ impl DropReason {
             DropReason::Repeated => "repeated",
             DropReason::OutOfWindow => "out_of_window",
             DropReason::AccessDenied => "access_denied",
+            DropReason::Unverified => "unverified",
         }
     }
 }
@@ -279,6 +290,7 @@ impl Bounds {
                     self.list("summary per UAV", summary.per_uav.len(), fleet)?;
                 }
             }
+            Body::Welcome(w) => self.uav("welcome to", w.uav)?,
             Body::PlanningRecord(_) | Body::ScenarioText(_) => {}
         }
         Ok(())
@@ -291,9 +303,13 @@ pub enum EpochRule {
     /// The coordinator's own: only messages of it (and agents' hellos of epoch 0,
     /// sent before they heard the coordinator).
     Own(u64),
-    /// An agent's: the epoch of the first coordinator message that passes every other
-    /// check, then only that one.
-    FromCoordinator,
+    /// An agent's: the epoch of the coordinator's [`crate::msg::Welcome`] that
+    /// repeats `nonce` (the agent's hellos carry it) and passes every other check,
+    /// then only that one.
+    FromWelcome {
+        /// The nonce of this agent process's hellos.
+        nonce: u64,
+    },
 }
 
 /// One sender's sequence numbers: the highest seen and which of the [`SEQ_WINDOW`]
@@ -382,6 +398,7 @@ fn sender_may_send(name: &str, kind: MessageKind) -> Option<Option<UavId>> {
                 | K::MissionStatus
                 | K::PlanningRecord
                 | K::ScenarioText
+                | K::Welcome
         );
         return ok.then_some(None);
     }
@@ -402,6 +419,10 @@ pub struct Guard {
     key: Option<FleetKey>,
     bounds: Option<Bounds>,
     epoch: Option<u64>,
+    /// The nonce a welcome must repeat (an agent's guard before its welcome).
+    nonce: Option<u64>,
+    /// What came before the welcome, checked once it has come.
+    pending: VecDeque<(String, Vec<u8>)>,
     windows: BTreeMap<String, SeqWindow>,
     drops: Drops,
 }
@@ -424,8 +445,13 @@ impl Guard {
             bounds,
             epoch: match rule {
                 EpochRule::Own(e) => Some(e),
-                EpochRule::FromCoordinator => None,
+                EpochRule::FromWelcome { .. } => None,
             },
+            nonce: match rule {
+                EpochRule::Own(_) => None,
+                EpochRule::FromWelcome { nonce } => Some(nonce),
+            },
+            pending: VecDeque::new(),
             windows: BTreeMap::new(),
             drops: Drops::new(),
         }
@@ -468,9 +494,18 @@ impl Guard {
         }
     }
 
-    /// [`Guard::admit`] without counting: the message, `None` for one of our own, or
-    /// why it is dropped. Takes the sequence number (and, for an agent, the epoch) of a
-    /// message it passes.
+    /// What came before the welcome named the epoch, in arrival order, to be fed to
+    /// [`Guard::admit`] again now that it is known (empty until then).
+    pub fn take_pending(&mut self) -> Vec<(String, Vec<u8>)> {
+        if self.epoch.is_none() {
+            return Vec::new();
+        }
+        self.pending.drain(..).collect()
+    }
+
+    /// [`Guard::admit`] without counting: the message, `None` for one of our own or
+    /// one kept until the welcome, or why it is dropped. Takes the sequence number
+    /// (and, for an agent, the epoch of its welcome) of a message it passes.
     pub fn check(
         &mut self,
         topic: &str,
@@ -535,12 +570,33 @@ impl Guard {
                 format!("{:?} sent a {kind:?} of another UAV", h.sender),
             ));
         }
+        let welcome = match (&env.body, self.nonce) {
+            (Body::Welcome(w), Some(n)) => w.nonce == n && h.epoch != 0,
+            _ => false,
+        };
         let epoch_ok = match (self.epoch, h.epoch) {
             (_, 0) => kind == MessageKind::AgentHello,
             (Some(e), got) => got == e,
-            // An agent before the coordinator: peers' messages cannot be checked yet,
-            // the coordinator's name the epoch.
-            (None, _) => true,
+            (None, _) if welcome => true,
+            // An agent before its welcome: nothing can be checked yet. Kept, and
+            // checked once the welcome has named the epoch.
+            (None, _) => {
+                // The oldest goes: a flood before the welcome must not push out
+                // what the coordinator sent last.
+                let evicted = (self.pending.len() >= PENDING_MAX)
+                    .then(|| self.pending.pop_front())
+                    .flatten();
+                self.pending.push_back((topic.to_owned(), payload.to_vec()));
+                return match evicted {
+                    Some((t, _)) => Err((
+                        DropReason::Unverified,
+                        format!(
+                            "more than {PENDING_MAX} messages before the welcome; one on {t} goes unchecked"
+                        ),
+                    )),
+                    None => Ok(None),
+                };
+            }
         };
         if !epoch_ok {
             return Err((
@@ -596,10 +652,11 @@ impl Guard {
                 self.windows.insert(h.sender.clone(), SeqWindow::new(h.seq));
             }
         }
-        if self.epoch.is_none() && uav.is_none() && h.epoch != 0 {
+        if self.epoch.is_none() && welcome {
             tracing::info!(
                 epoch = format!("{:#x}", h.epoch),
-                "mission epoch taken from the coordinator"
+                pending = self.pending.len(),
+                "mission epoch taken from the coordinator's welcome"
             );
             self.epoch = Some(h.epoch);
         }

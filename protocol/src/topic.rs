@@ -15,6 +15,7 @@
 //! | `agrifleet/<fleet>/status`              | [`MissionStatus`]  | coordinator     |
 //! | `agrifleet/<fleet>/planning/<sender>`   | [`PlanningRecord`] | any planner     |
 //! | `agrifleet/<fleet>/scenario`            | [`ScenarioText`]   | coordinator     |
+//! | `agrifleet/<fleet>/welcome/uav-<n>`     | [`Welcome`]        | coordinator     |
 //! | `agrifleet/<fleet>/alive/<sender>`      | liveliness token   | every process   |
 //!
 //! The same strings are the iceoryx2 service names, so a topic means the same thing
@@ -33,6 +34,7 @@
 //! [`MissionStatus`]: crate::msg::MissionStatus
 //! [`PlanningRecord`]: crate::msg::PlanningRecord
 //! [`ScenarioText`]: crate::msg::ScenarioText
+//! [`Welcome`]: crate::msg::Welcome
 
 use std::fmt;
 
@@ -233,6 +235,7 @@ impl Topic {
             ("status", None, None) => MessageKind::MissionStatus,
             ("planning", Some(_), None) => MessageKind::PlanningRecord,
             ("scenario", None, None) => MessageKind::ScenarioText,
+            ("welcome", Some(_), None) => MessageKind::Welcome,
             _ => return None,
         })
     }
@@ -378,6 +381,12 @@ fn uav_chunk(uav: UavId) -> String {
 /// `agrifleet/<fleet>/hello/uav-<n>`: an agent's [`crate::msg::AgentHello`].
 pub fn hello(fleet: &FleetId, uav: UavId) -> Topic {
     Topic::build(fleet, &["hello", &uav_chunk(uav)])
+}
+
+/// `agrifleet/<fleet>/welcome/uav-<n>`: the coordinator's [`crate::msg::Welcome`]
+/// to the agent of one UAV.
+pub fn welcome(fleet: &FleetId, uav: UavId) -> Topic {
+    Topic::build(fleet, &["welcome", &uav_chunk(uav)])
 }
 
 /// `agrifleet/<fleet>/plan/uav-<n>`: the coordinator's plan for one UAV.
@@ -549,6 +558,7 @@ mod tests {
                 MessageKind::PlanningRecord,
             ),
             (scenario(&fl), MessageKind::ScenarioText),
+            (welcome(&fl, 2), MessageKind::Welcome),
         ];
         for (t, k) in topics {
             assert_eq!(t.kind(), Some(k), "{t}");

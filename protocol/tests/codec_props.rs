@@ -133,17 +133,19 @@ fn body() -> impl Strategy<Value = Body> {
             any::<u32>(),
             name(),
             name(),
-            prop::option::of(point())
+            prop::option::of(point()),
+            any::<u64>()
         )
-            .prop_map(
-                |(uav, pid, host, software_version, position)| Body::AgentHello(AgentHello {
+            .prop_map(|(uav, pid, host, software_version, position, nonce)| {
+                Body::AgentHello(AgentHello {
                     uav,
                     pid,
                     host,
                     software_version,
-                    position
+                    position,
+                    nonce,
                 })
-            ),
+            }),
         (
             any::<u64>(),
             any::<u32>(),
@@ -406,6 +408,7 @@ fn body() -> impl Strategy<Value = Body> {
             }),
         (name(), ".{0,200}")
             .prop_map(|(origin, text)| Body::ScenarioText(ScenarioText { origin, text })),
+        (any::<u32>(), any::<u64>()).prop_map(|(uav, nonce)| Body::Welcome(Welcome { uav, nonce })),
     ]
 }
 

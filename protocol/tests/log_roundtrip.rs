@@ -40,6 +40,7 @@ fn mission(fleet: &FleetId) -> Vec<Envelope> {
                 host: "testhost".into(),
                 software_version: "0.1.0".into(),
                 position: Some([1.0, 1.0 + i as f64]),
+                nonce: 77 + i as u64,
             },
         ));
     }

@@ -52,6 +52,7 @@ fn hello(uav: UavId) -> Input {
         host: "test".into(),
         software_version: "0".into(),
         position: None,
+        nonce: 1,
     })
 }
 

@@ -174,6 +174,11 @@ pub struct AgentNode {
     last_tick: Vec<Envelope>,
     /// Messages sent again that way: they count as published.
     resent: u64,
+    /// Drawn at the node's start; its hellos carry it and the coordinator's welcome
+    /// repeats it ([`protocol::msg::Welcome`]).
+    nonce: u64,
+    /// The epoch its last hello carried (0 before the welcome).
+    hello_epoch: u64,
     /// When the way home began, simulated seconds.
     return_began_s: f64,
     /// The longest flight home, simulated seconds, before it lands where it is.
@@ -221,12 +226,13 @@ impl AgentNode {
             cell_size_m: cell_m,
             uavs: inbox.fleet_size,
         };
+        let nonce = protocol::msg::random_id();
         let guard = Guard::new(
             fleet,
             &sender::uav(uav),
             Some(bounds),
             None,
-            EpochRule::FromCoordinator,
+            EpochRule::FromWelcome { nonce },
         );
         // Three times the field's diagonal at cruise, and a minute to spare: longer
         // than any way around the field's obstacles, short of a UAV circling forever.
@@ -259,6 +265,8 @@ impl AgentNode {
             failsafe: None,
             last_tick: Vec::new(),
             resent: 0,
+            nonce,
+            hello_epoch: 0,
             return_began_s: 0.0,
             max_return_s,
         })
@@ -336,17 +344,34 @@ impl AgentNode {
 
     /// Checks ([`Guard`]) and files one message from the bus, received on `topic`;
     /// what fails a check is dropped and counted (a bad peer must not crash or steer
-    /// the agent). The first coordinator message names the epoch the agent stamps.
+    /// the agent). The coordinator's welcome to this node's nonce names the epoch the
+    /// agent stamps; what came before it is checked then.
     pub fn accept(&mut self, topic: &str, payload: &[u8]) {
         let Some(env) = self.guard.admit(topic, payload) else {
             return;
         };
+        self.inbox.accept(self.me, env);
         if self.stamper.epoch() == 0
             && let Some(e) = self.guard.epoch()
         {
             self.stamper.set_epoch(e);
+            for (topic, payload) in self.guard.take_pending() {
+                if let Some(env) = self.guard.admit(&topic, &payload) {
+                    self.inbox.accept(self.me, env);
+                }
+            }
         }
-        self.inbox.accept(self.me, env);
+    }
+
+    /// The nonce of this node's hellos.
+    pub fn nonce(&self) -> u64 {
+        self.nonce
+    }
+
+    /// Whether the coordinator's welcome came after the last hello: the next hello
+    /// names the epoch, and the coordinator admits the UAV on it.
+    pub fn welcomed_since_hello(&self) -> bool {
+        self.stamper.epoch() != self.hello_epoch
     }
 
     /// Messages from the bus dropped so far, by reason.
@@ -367,7 +392,9 @@ impl AgentNode {
             host,
             software_version: env!("CARGO_PKG_VERSION").to_string(),
             position: Some([self.start.x, self.start.y]),
+            nonce: self.nonce,
         };
+        self.hello_epoch = self.stamper.epoch();
         Self::out(&mut self.stamper, wire).send(0.0, hello)?;
         Ok(())
     }
@@ -849,7 +876,7 @@ fn handle(
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
-    use protocol::msg::{Clock, MissionStatus, Plan, PlanReason, Region};
+    use protocol::msg::{Clock, MissionStatus, Plan, PlanReason, Region, Welcome};
 
     /// One UAV on an open 40 m x 20 m field.
     const FIELD: &str = r#"
@@ -881,6 +908,22 @@ max_sim_s = 60.0
     }
 
     impl Coordinator {
+        /// A coordinator of epoch `epoch` that has welcomed `node`.
+        fn welcoming(node: &mut AgentNode, epoch: u64) -> Coordinator {
+            let fleet = FleetId::new("node-unit").unwrap();
+            let mut c = Coordinator {
+                stamper: Stamper::new(&fleet, sender::COORDINATOR)
+                    .unwrap()
+                    .with_epoch(epoch),
+            };
+            let welcome = Welcome {
+                uav: node.uav(),
+                nonce: node.nonce(),
+            };
+            c.send(node, 0.0, welcome);
+            c
+        }
+
         fn send(&mut self, node: &mut AgentNode, sim_s: f64, body: impl Into<Body>) {
             let env = self.stamper.stamp(sim_s, body);
             node.accept(
@@ -916,11 +959,7 @@ max_sim_s = 60.0
         let scenario = scenarios::Scenario::parse(FIELD, "node_unit.toml").unwrap();
         let fleet = FleetId::new("node-unit").unwrap();
         let mut node = AgentNode::new(&scenario, 0, &fleet, 0.05).unwrap();
-        let mut c = Coordinator {
-            stamper: Stamper::new(&fleet, sender::COORDINATOR)
-                .unwrap()
-                .with_epoch(1),
-        };
+        let mut c = Coordinator::welcoming(&mut node, 1);
         c.send(
             &mut node,
             0.0,
@@ -979,11 +1018,7 @@ max_sim_s = 60.0
         let scenario = scenarios::Scenario::parse(FIELD, "node_unit.toml").unwrap();
         let fleet = FleetId::new("node-unit").unwrap();
         let mut node = AgentNode::new(&scenario, 0, &fleet, 0.05).unwrap();
-        let mut c = Coordinator {
-            stamper: Stamper::new(&fleet, sender::COORDINATOR)
-                .unwrap()
-                .with_epoch(1),
-        };
+        let mut c = Coordinator::welcoming(&mut node, 1);
         c.clock(&mut node, 1, vec![0, 1]);
         assert_eq!(node.late(), None, "its first tick");
         c.clock(&mut node, 40, vec![0, 1]);
@@ -1025,6 +1060,62 @@ max_sim_s = 60.0
             out.iter().all(|e| e.header.epoch == 1),
             "it stamps its mission's epoch"
         );
+    }
+
+    #[test]
+    fn a_replay_heard_before_the_welcome_neither_names_the_epoch_nor_is_lost_count() {
+        let scenario = scenarios::Scenario::parse(FIELD, "node_unit.toml").unwrap();
+        let fleet = FleetId::new("node-unit").unwrap();
+        let mut node = AgentNode::new(&scenario, 0, &fleet, 0.05).unwrap();
+        let mut old = Coordinator {
+            stamper: Stamper::new(&fleet, sender::COORDINATOR)
+                .unwrap()
+                .with_epoch(2),
+        };
+        // A replayed log: its welcome (to the recorded process's nonce), its status,
+        // its first clock.
+        let recorded = Welcome {
+            uav: 0,
+            nonce: node.nonce() ^ 1,
+        };
+        old.send(&mut node, 0.0, recorded);
+        old.send(
+            &mut node,
+            0.0,
+            MissionStatus {
+                phase: MissionPhase::Running,
+                summary: None,
+            },
+        );
+        old.clock(&mut node, 1, vec![0]);
+        assert!(!node.mission_started(), "nothing taken before the welcome");
+        assert!(node.dropped().is_empty(), "kept, not yet judged");
+        let mut out = Vec::new();
+        node.hello(&mut out, 1, "h".into()).unwrap();
+        assert_eq!(
+            out[0].header.epoch, 0,
+            "a hello before the welcome names none"
+        );
+        let mut c = Coordinator::welcoming(&mut node, 1);
+        assert!(node.welcomed_since_hello());
+        let want: Drops = [(protocol::guard::DropReason::ForeignEpoch, 3)].into();
+        assert_eq!(node.dropped(), &want, "judged once the welcome came");
+        assert!(!node.mission_started());
+        node.hello(&mut out, 1, "h".into()).unwrap();
+        assert_eq!(
+            out[1].header.epoch, 1,
+            "the next hello names the live epoch"
+        );
+        assert!(!node.welcomed_since_hello());
+        c.send(
+            &mut node,
+            0.0,
+            MissionStatus {
+                phase: MissionPhase::Running,
+                summary: None,
+            },
+        );
+        assert!(node.mission_started());
     }
 
     #[test]

@@ -2,10 +2,13 @@ use super::*;
 use crate::auth::KEY_BYTES;
 use crate::codec;
 use crate::msg::{
-    AgentHello, MissionPhase, MissionStatus, Plan, PlanReason, RowSpan, Stamper, Telemetry,
+    AgentHello, MissionPhase, MissionStatus, Plan, PlanReason, RowSpan, Stamper, Telemetry, Welcome,
 };
 
 const EPOCH: u64 = 0x5eed_f00d;
+
+/// The nonce of the agent process under test.
+const NONCE: u64 = 0x0dd_ba11;
 
 fn fleet() -> FleetId {
     FleetId::new("g").expect("valid")
@@ -62,14 +65,30 @@ fn uav(u: UavId) -> Stamper {
         .with_epoch(EPOCH)
 }
 
-fn agent_guard(me: UavId) -> Guard {
+/// The guard of agent `me` before its welcome.
+fn unwelcomed_guard(me: UavId) -> Guard {
     Guard::new(
         &fleet(),
         &sender::uav(me),
         Some(bounds()),
         None,
-        EpochRule::FromCoordinator,
+        EpochRule::FromWelcome { nonce: NONCE },
     )
+}
+
+/// The guard of agent `me`, welcomed by the coordinator `c` (whose sequence number
+/// moved on by one).
+fn agent_guard(me: UavId, c: &mut Stamper) -> Guard {
+    let mut g = unwelcomed_guard(me);
+    let welcome = c.stamp(
+        0.0,
+        Welcome {
+            uav: me,
+            nonce: NONCE,
+        },
+    );
+    assert_eq!(verdict(&mut g, &welcome), Ok(Some(welcome.clone())));
+    g
 }
 
 fn verdict(g: &mut Guard, env: &Envelope) -> Result<Option<Envelope>, DropReason> {
@@ -77,32 +96,147 @@ fn verdict(g: &mut Guard, env: &Envelope) -> Result<Option<Envelope>, DropReason
     g.check(&topic, &bytes).map_err(|(r, _)| r)
 }
 
-#[test]
-fn an_agent_takes_the_coordinators_epoch_and_then_only_it() {
-    let mut g = agent_guard(0);
-    let mut c = coordinator();
-    assert_eq!(g.epoch(), None);
-    let first = c.stamp(0.0, plan(0, 1));
-    assert_eq!(verdict(&mut g, &first), Ok(Some(first.clone())));
-    assert_eq!(g.epoch(), Some(EPOCH));
-    let mut old = Stamper::new(&fleet(), sender::COORDINATOR)
+/// A coordinator of another mission (a replayed log).
+fn old_coordinator() -> Stamper {
+    Stamper::new(&fleet(), sender::COORDINATOR)
         .expect("valid")
-        .with_epoch(EPOCH + 1);
-    for _ in 0..5 {
-        old.stamp(0.0, plan(0, 9));
+        .with_epoch(EPOCH + 1)
+}
+
+#[test]
+fn an_agent_takes_the_epoch_of_the_welcome_to_its_nonce_and_then_only_it() {
+    let mut g = unwelcomed_guard(0);
+    let mut c = coordinator();
+    let mut old = old_coordinator();
+    let status = MissionStatus {
+        phase: MissionPhase::Completed,
+        summary: None,
+    };
+    // Before the welcome: a replayed welcome to another process, its plan and status,
+    // and the live coordinator's first plan are all kept, none taken.
+    let replayed_welcome = old.stamp(0.0, Welcome { uav: 0, nonce: 7 });
+    let replayed_plan = old.stamp(0.0, plan(0, 9));
+    let replayed_status = old.stamp(0.0, status.clone());
+    let live_plan = c.stamp(0.0, plan(0, 1));
+    for env in [
+        &replayed_welcome,
+        &replayed_plan,
+        &replayed_status,
+        &live_plan,
+    ] {
+        assert_eq!(verdict(&mut g, env), Ok(None));
     }
-    let replayed = old.stamp(0.0, plan(0, 9));
-    assert_eq!(verdict(&mut g, &replayed), Err(DropReason::ForeignEpoch));
-    let status = old.stamp(
+    assert_eq!(g.epoch(), None);
+    assert!(g.take_pending().is_empty(), "kept until the epoch is known");
+    // A replayed welcome that repeats this nonce but comes from no live coordinator
+    // would need the live process's nonce, drawn at random; the live one names it.
+    let welcome = c.stamp(
         0.0,
-        MissionStatus {
-            phase: MissionPhase::Completed,
-            summary: None,
+        Welcome {
+            uav: 0,
+            nonce: NONCE,
         },
     );
-    assert_eq!(verdict(&mut g, &status), Err(DropReason::ForeignEpoch));
+    assert_eq!(verdict(&mut g, &welcome), Ok(Some(welcome.clone())));
+    assert_eq!(g.epoch(), Some(EPOCH));
+    // What was kept is checked now, in arrival order: only the live plan passes.
+    let kept = g.take_pending();
+    assert_eq!(kept.len(), 4);
+    let verdicts: Vec<_> = kept
+        .iter()
+        .map(|(t, b)| g.check(t, b).map_err(|(r, _)| r).map(|e| e.is_some()))
+        .collect();
+    assert_eq!(
+        verdicts,
+        [
+            Err(DropReason::ForeignEpoch),
+            Err(DropReason::ForeignEpoch),
+            Err(DropReason::ForeignEpoch),
+            Ok(true)
+        ]
+    );
+    assert!(g.take_pending().is_empty());
+    let replayed = old.stamp(0.0, status);
+    assert_eq!(verdict(&mut g, &replayed), Err(DropReason::ForeignEpoch));
     let next = c.stamp(1.0, plan(0, 2));
     assert!(matches!(verdict(&mut g, &next), Ok(Some(_))));
+}
+
+#[test]
+fn a_welcome_to_another_nonce_or_of_no_epoch_names_no_epoch() {
+    let mut g = unwelcomed_guard(1);
+    let mut c = coordinator();
+    let other = c.stamp(
+        0.0,
+        Welcome {
+            uav: 1,
+            nonce: NONCE + 1,
+        },
+    );
+    assert_eq!(verdict(&mut g, &other), Ok(None));
+    let mut none = Stamper::new(&fleet(), sender::COORDINATOR).expect("valid");
+    let unstamped = none.stamp(
+        0.0,
+        Welcome {
+            uav: 1,
+            nonce: NONCE,
+        },
+    );
+    assert_eq!(verdict(&mut g, &unstamped), Err(DropReason::ForeignEpoch));
+    // Another UAV's welcome on this UAV's topic is a wrong sender, whatever its nonce.
+    let misplaced = c.stamp(
+        0.0,
+        Welcome {
+            uav: 2,
+            nonce: NONCE,
+        },
+    );
+    let (_, bytes) = wire(&misplaced, None);
+    assert_eq!(
+        g.check("agrifleet/g/welcome/uav-1", &bytes)
+            .map_err(|(r, _)| r),
+        Err(DropReason::WrongSender)
+    );
+    assert_eq!(g.epoch(), None);
+}
+
+#[test]
+fn a_flood_before_the_welcome_keeps_the_newest_and_counts_the_rest() {
+    let mut g = unwelcomed_guard(0);
+    let mut old = old_coordinator();
+    let flood = PENDING_MAX + 10;
+    for v in 0..flood {
+        let (topic, bytes) = wire(&old.stamp(0.0, plan(0, v as u64 + 1)), None);
+        let admitted = g.admit(&topic, &bytes);
+        assert!(admitted.is_none());
+    }
+    let want: Drops = [(DropReason::Unverified, 10)].into();
+    assert_eq!(g.drops(), &want);
+    let mut c = coordinator();
+    let live = c.stamp(0.0, plan(0, 1));
+    let (topic, bytes) = wire(&live, None);
+    assert!(g.admit(&topic, &bytes).is_none(), "the newest is kept");
+    let (topic, bytes) = wire(
+        &c.stamp(
+            0.0,
+            Welcome {
+                uav: 0,
+                nonce: NONCE,
+            },
+        ),
+        None,
+    );
+    assert!(g.admit(&topic, &bytes).is_some());
+    let kept = g.take_pending();
+    assert_eq!(kept.len(), PENDING_MAX);
+    let passed: Vec<Envelope> = kept.iter().filter_map(|(t, b)| g.admit(t, b)).collect();
+    assert_eq!(passed, [live]);
+    let want: Drops = [
+        (DropReason::Unverified, 11),
+        (DropReason::ForeignEpoch, PENDING_MAX as u64 - 1),
+    ]
+    .into();
+    assert_eq!(g.drops(), &want);
 }
 
 #[test]
@@ -123,6 +257,7 @@ fn the_coordinator_takes_hellos_before_the_epoch_and_nothing_else_without_it() {
             host: "h".into(),
             software_version: "v".into(),
             position: None,
+            nonce: NONCE,
         },
     );
     assert!(matches!(verdict(&mut g, &hello), Ok(Some(_))));
@@ -150,6 +285,7 @@ fn hellos_of_no_epoch_leave_the_senders_sequence_numbers_free() {
         host: "h".into(),
         software_version: "v".into(),
         position: None,
+        nonce: NONCE,
     };
     let mut recorded = Stamper::new(&fleet(), "uav-1").expect("valid");
     for _ in 0..50 {
@@ -166,8 +302,8 @@ fn hellos_of_no_epoch_leave_the_senders_sequence_numbers_free() {
 
 #[test]
 fn header_fleet_sender_and_body_ids_must_match_the_topic() {
-    let mut g = agent_guard(0);
     let mut c = coordinator();
+    let mut g = agent_guard(0, &mut c);
     verdict(&mut g, &c.stamp(0.0, plan(0, 1))).expect("first plan");
 
     // Another fleet's header on our fleet's topic.
@@ -212,8 +348,8 @@ fn header_fleet_sender_and_body_ids_must_match_the_topic() {
 
 #[test]
 fn bodies_outside_the_mission_are_invalid() {
-    let mut g = agent_guard(0);
     let mut c = coordinator();
+    let mut g = agent_guard(0, &mut c);
     let mut huge = plan(0, 1);
     huge.region = Region::from_spans(vec![RowSpan {
         y: 3,
@@ -253,13 +389,22 @@ fn bodies_outside_the_mission_are_invalid() {
         verdict(&mut g, &c.stamp(f64::INFINITY, plan(0, 1))),
         Err(DropReason::Invalid)
     );
-    assert!(g.epoch().is_none(), "nothing invalid names the epoch");
+    let mut fresh = unwelcomed_guard(0);
+    let bad_welcome = c.stamp(
+        f64::INFINITY,
+        Welcome {
+            uav: 0,
+            nonce: NONCE,
+        },
+    );
+    assert_eq!(verdict(&mut fresh, &bad_welcome), Err(DropReason::Invalid));
+    assert!(fresh.epoch().is_none(), "an invalid welcome names no epoch");
 }
 
 #[test]
 fn sequence_numbers_are_taken_once_within_the_window() {
-    let mut g = agent_guard(0);
     let mut c = coordinator();
+    let mut g = agent_guard(0, &mut c);
     let first = c.stamp(0.0, plan(0, 1));
     verdict(&mut g, &first).expect("first");
     assert_eq!(verdict(&mut g, &first), Err(DropReason::Repeated));
@@ -309,9 +454,20 @@ fn a_sealing_fleet_drops_what_its_key_did_not_seal_before_parsing_it() {
         "uav-0",
         Some(bounds()),
         Some(key.clone()),
-        EpochRule::FromCoordinator,
+        EpochRule::FromWelcome { nonce: NONCE },
     );
     let mut c = coordinator();
+    let (topic, bytes) = wire(
+        &c.stamp(
+            0.0,
+            Welcome {
+                uav: 0,
+                nonce: NONCE,
+            },
+        ),
+        Some(&key),
+    );
+    assert!(matches!(g.check(&topic, &bytes), Ok(Some(_))));
     let env = c.stamp(0.0, plan(0, 1));
     for bad in [None, Some(&other)] {
         let (topic, bytes) = wire(&env, bad);
@@ -333,8 +489,8 @@ fn a_sealing_fleet_drops_what_its_key_did_not_seal_before_parsing_it() {
 
 #[test]
 fn drops_are_counted_by_reason() {
-    let mut g = agent_guard(0);
     let mut c = coordinator();
+    let mut g = agent_guard(0, &mut c);
     let env = c.stamp(0.0, plan(0, 1));
     let (topic, bytes) = wire(&env, None);
     assert!(g.admit(&topic, &bytes).is_some());

@@ -24,7 +24,19 @@ use crate::topic::{self, FleetId, Topic};
 
 /// Version of the wire format and message set. Bumped on every incompatible change;
 /// the codec refuses messages of another version with [`Error::VersionMismatch`].
-pub const PROTOCOL_VERSION: u16 = 3;
+pub const PROTOCOL_VERSION: u16 = 4;
+
+/// A random id that is never 0 (0 means "none yet"): a mission epoch, a hello's
+/// nonce.
+pub fn random_id() -> u64 {
+    use rand::RngExt;
+    loop {
+        let e: u64 = rand::rng().random();
+        if e != 0 {
+            return e;
+        }
+    }
+}
 
 /// A point in the field frame, `[x, y]` in metres.
 pub type Point = [f64; 2];
@@ -93,6 +105,7 @@ impl Envelope {
             Body::MissionStatus(_) => topic::status(&fleet),
             Body::PlanningRecord(_) => topic::planning(&fleet, sender)?,
             Body::ScenarioText(_) => topic::scenario(&fleet),
+            Body::Welcome(m) => topic::welcome(&fleet, m.uav),
         })
     }
 
@@ -138,6 +151,8 @@ pub enum Body {
     PlanningRecord(PlanningRecord),
     /// The scenario the mission flies, for agents started without the file.
     ScenarioText(ScenarioText),
+    /// The coordinator answers an agent's hello: names the mission's epoch.
+    Welcome(Welcome),
 }
 
 impl Body {
@@ -156,6 +171,7 @@ impl Body {
             Body::MissionStatus(_) => MessageKind::MissionStatus,
             Body::PlanningRecord(_) => MessageKind::PlanningRecord,
             Body::ScenarioText(_) => MessageKind::ScenarioText,
+            Body::Welcome(_) => MessageKind::Welcome,
         }
     }
 
@@ -200,11 +216,13 @@ pub enum MessageKind {
     PlanningRecord,
     /// [`ScenarioText`]
     ScenarioText,
+    /// [`Welcome`]
+    Welcome,
 }
 
 impl MessageKind {
     /// Every kind, in wire order.
-    pub const ALL: [MessageKind; 12] = [
+    pub const ALL: [MessageKind; 13] = [
         MessageKind::AgentHello,
         MessageKind::Plan,
         MessageKind::Telemetry,
@@ -217,6 +235,7 @@ impl MessageKind {
         MessageKind::MissionStatus,
         MessageKind::PlanningRecord,
         MessageKind::ScenarioText,
+        MessageKind::Welcome,
     ];
 
     /// The type's short name, e.g. "Plan".
@@ -234,6 +253,7 @@ impl MessageKind {
             MessageKind::MissionStatus => "MissionStatus",
             MessageKind::PlanningRecord => "PlanningRecord",
             MessageKind::ScenarioText => "ScenarioText",
+            MessageKind::Welcome => "Welcome",
         }
     }
 
@@ -277,6 +297,7 @@ body_from!(
     MissionStatus,
     PlanningRecord,
     ScenarioText,
+    Welcome,
 );
 
 /// The scenario a mission flies, published by the coordinator while it waits for
@@ -305,6 +326,21 @@ pub struct AgentHello {
     pub software_version: String,
     /// Where the UAV is, if it knows (field frame, metres).
     pub position: Option<Point>,
+    /// Drawn at random by the agent process at its start: the coordinator's
+    /// [`Welcome`] repeats it, so the agent takes the epoch of a coordinator that
+    /// heard this process, never one of a replayed log.
+    pub nonce: u64,
+}
+
+/// The coordinator's answer to an [`AgentHello`], stamped with the mission's epoch.
+/// An agent takes its mission's epoch from the welcome that repeats its own hello's
+/// nonce and from nothing else: a recorded welcome answers another process.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Welcome {
+    /// The UAV whose hello it answers.
+    pub uav: UavId,
+    /// The nonce of that hello.
+    pub nonce: u64,
 }
 
 /// Why the coordinator (re)planned.
