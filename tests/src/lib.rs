@@ -290,7 +290,8 @@ pub struct OrchardFleet<'a> {
 }
 
 impl OrchardFleet<'_> {
-    fn spawn(&self, name: &str, args: &[&str]) -> Child {
+    /// Starts `agrifleet args` in the fleet's folder, its stderr to `name.log`.
+    pub fn spawn(&self, name: &str, args: &[&str]) -> Child {
         let log = std::fs::File::create(self.dir.join(format!("{name}.log"))).expect("log file");
         Command::new(agrifleet_bin())
             .args(args)

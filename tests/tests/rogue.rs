@@ -565,3 +565,86 @@ fn a_log_replayed_before_the_start_admits_no_absent_uav() {
     );
     assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
 }
+
+/// Agents that start while a log of an earlier mission of their fleet is replayed onto
+/// the bus hear the replayed coordinator (its scenario, welcomes, plans and clocks)
+/// before the live one answers: each takes the epoch of the live coordinator's
+/// welcome to its own hello's nonce, drops the replay as another mission's, and the
+/// mission is the undisturbed one. uav-2 starts without the scenario file and asks
+/// the coordinator for it the same way.
+#[test]
+fn agents_started_during_a_replay_join_the_live_mission() {
+    let dir = scratch("rogue-late-replay");
+    let fleet_name = "rogue-late-replay";
+    let scenario = orchard();
+    let endpoint = after_an_earlier_mission(dir.path(), fleet_name);
+    let f = OrchardFleet {
+        dir: dir.path(),
+        fleet: fleet_name,
+        endpoint: &endpoint,
+    };
+    let mut coordinator = f.coordinator(&[
+        "--time-factor",
+        "inf",
+        "--report",
+        "report.json",
+        "--wait",
+        "120",
+    ]);
+    // At the recorded pace the replay lasts as long as the earlier flight did; the
+    // agents start two seconds into it.
+    let mut replay = f.replay("earlier.mcap", &[]);
+    std::thread::sleep(Duration::from_secs(2));
+    assert!(
+        matches!(replay.try_wait(), Ok(None)),
+        "the replay ended before the agents started:\n{}",
+        f.read("replay.log")
+    );
+    let mut agents: Vec<Child> = (0..2)
+        .map(|u| f.agent(u, &format!("uav-{u}"), &[]))
+        .collect();
+    agents.push(f.spawn(
+        "uav-2",
+        &[
+            "agent",
+            "--id",
+            "2",
+            "--fleet",
+            fleet_name,
+            "--transport",
+            "zenoh",
+            "--mode",
+            "client",
+            "--connect",
+            &endpoint,
+            "--lease-ms",
+            "1000",
+        ],
+    ));
+    let status = wait_status(&mut coordinator, Duration::from_secs(300)).expect("the mission ends");
+    let _ = replay.kill();
+    let _ = replay.wait();
+    for a in &mut agents {
+        let _ = wait_status(a, Duration::from_secs(30));
+    }
+    assert!(
+        status.success(),
+        "the live mission failed:\n{}\n{}",
+        f.read("coordinator.log"),
+        f.read("uav-0.log")
+    );
+    assert!(
+        f.read("replay.out").contains("replaying"),
+        "the replay did not run:\n{}",
+        f.read("replay.log")
+    );
+    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+    let r = report(dir.path());
+    for u in 0..3 {
+        assert_counted(
+            &format!("uav-{u}"),
+            &r["per_uav"][u]["dropped"],
+            &["foreign_epoch"],
+        );
+    }
+}

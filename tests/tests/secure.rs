@@ -265,8 +265,10 @@ fn a_uav_identity_cannot_publish_another_uavs_topics() {
 /// A keyed fleet under attack by holders of its own keys: the operator's `replay`
 /// identity replays an earlier mission's log onto the live fleet, and a captured
 /// drone's certificate (uav-1's, while uav-1 flies) publishes uav-0's telemetry and a
-/// plan. The live mission is the harness's all the same; the coordinator counts the
-/// replayed messages as another epoch's and the router's refusals as `access_denied`.
+/// plan. uav-2 starts while the replay runs, so the first coordinator it hears is the
+/// replayed one. The live mission is the harness's all the same; the coordinator
+/// counts the replayed messages as another epoch's and the router's refusals as
+/// `access_denied`.
 #[test]
 fn a_replayed_log_and_a_captured_identity_change_nothing_in_a_keyed_fleet() {
     use protocol::topic::{self, FleetId};
@@ -299,11 +301,18 @@ fn a_replayed_log_and_a_captured_identity_change_nothing_in_a_keyed_fleet() {
         "--log",
         "live.mcap",
     ]);
-    let mut agents: Vec<_> = (0..3)
+    let mut agents: Vec<_> = (0..2)
         .map(|u| f.agent(u, &format!("uav-{u}"), &keyed))
         .collect();
-    f.wait_joined(&mut coordinator, 3);
+    f.wait_joined(&mut coordinator, 2);
     let mut replay = f.replay("earlier.mcap", &["--keys", "keys", "--delay", "0.2"]);
+    std::thread::sleep(Duration::from_secs(1));
+    assert!(
+        matches!(replay.try_wait(), Ok(None)),
+        "the replay ended before uav-2 started:\n{}",
+        f.read("replay.log")
+    );
+    agents.push(f.agent(2, "uav-2", &keyed));
     let captured = session(dir.path(), "uav-1", &endpoint);
     let forged = [topic::telemetry(&fleet, 0), topic::plan(&fleet, 1)];
     let deadline = std::time::Instant::now() + Duration::from_secs(300);
@@ -353,5 +362,10 @@ fn a_replayed_log_and_a_captured_identity_change_nothing_in_a_keyed_fleet() {
     assert!(
         read("coordinator.log").contains("access control denied uav-1: Put (ingress) on"),
         "the router did not say so"
+    );
+    let late = &r["per_uav"][2]["dropped"];
+    assert!(
+        late["foreign_epoch"].as_u64().unwrap_or(0) > 0,
+        "uav-2 heard no replayed message: {late}"
     );
 }
