@@ -284,14 +284,15 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
         Some(wait),
     )?;
     let stop = stop_flag();
-    let scenario = match local {
-        Some(s) => s,
+    let (scenario, hellos) = match local {
+        Some(s) => (s, 0),
         None => {
             tracing::info!("waiting for the coordinator's scenario");
             fetch_scenario(bus.as_ref(), &fleet, args.id, key.clone(), wait)?
         }
     };
     let mut cfg = drone_agent::run::AgentRunConfig::new(scenario, args.id, fleet);
+    cfg.published_before = hellos;
     cfg.wait_timeout = wait;
     cfg.failsafe = failsafe;
     cfg.key = key;
@@ -328,13 +329,14 @@ pub const FAILSAFE_EXIT: u8 = 3;
 /// only, so a replayed log's scenario is never taken. Every message passes the same
 /// checks as on the mission (a scenario text has no bounds to check yet): sealed with
 /// the fleet key if there is one, this fleet's, from the coordinator on its topic.
+/// Returns the scenario and the hellos it published.
 fn fetch_scenario(
     bus: &dyn Transport,
     fleet: &FleetId,
     uav: UavId,
     key: Option<FleetKey>,
     wait: Duration,
-) -> Result<Scenario> {
+) -> Result<(Scenario, u64)> {
     let identity = topic::sender::uav(uav);
     let sub = transport::subscribe_many(
         bus,
@@ -354,9 +356,18 @@ fn fetch_scenario(
     let mut stamper = Stamper::new(fleet, &identity)?;
     let hello_topic = topic::hello(fleet, uav);
     let deadline = Instant::now() + wait;
+    // Hellos only once the coordinator (and its recorder) is there, so its log holds
+    // every message this process publishes.
+    let watch =
+        bus.watch_liveliness(&topic::liveliness(fleet, topic::sender::COORDINATOR)?.as_pattern())?;
+    let mut coordinator_seen = false;
     let mut last_hello: Option<Instant> = None;
     while Instant::now() < deadline {
-        if guard.epoch().is_none()
+        while let Some(ev) = watch.try_recv()? {
+            coordinator_seen |= matches!(ev, transport::LivelinessEvent::Appeared(_));
+        }
+        if coordinator_seen
+            && guard.epoch().is_none()
             && last_hello.is_none_or(|t| t.elapsed() >= Duration::from_millis(500))
         {
             let hello = AgentHello {
@@ -384,8 +395,9 @@ fn fetch_scenario(
         }
         for env in taken {
             if let Body::ScenarioText(s) = env.body {
-                return Scenario::parse(&s.text, &s.origin)
-                    .with_context(|| format!("the coordinator's scenario {}", s.origin));
+                let scenario = Scenario::parse(&s.text, &s.origin)
+                    .with_context(|| format!("the coordinator's scenario {}", s.origin))?;
+                return Ok((scenario, stamper.next_seq()));
             }
         }
     }

@@ -39,6 +39,10 @@ pub struct AgentRunConfig {
     /// The fleet key, when the fleet seals its messages ([`protocol::auth`]): every
     /// message sent is sealed and every one received must be. Default none.
     pub key: Option<FleetKey>,
+    /// Messages this process published before the run, counted in its totals (the
+    /// hellos with which an agent started without the scenario asked for it).
+    /// Default 0.
+    pub published_before: u64,
 }
 
 impl AgentRunConfig {
@@ -54,6 +58,7 @@ impl AgentRunConfig {
             failsafe: Duration::from_secs(10),
             log: None,
             key: None,
+            published_before: 0,
         }
     }
 }
@@ -305,6 +310,7 @@ fn fly(
     let started = Instant::now();
     let mut node = AgentNode::new(&cfg.scenario, me, fleet, cfg.sub_step_s)?
         .with_key(cfg.key.clone())
+        .with_published_before(cfg.published_before)
         .with_wall_clock(move || started.elapsed().as_secs_f64());
     let mut coordinator = Coordinator {
         watch,

@@ -174,6 +174,8 @@ pub struct AgentNode {
     last_tick: Vec<Envelope>,
     /// Messages sent again that way: they count as published.
     resent: u64,
+    /// Messages its process published before the node (they count as published).
+    published_before: u64,
     /// Drawn at the node's start; its hellos carry it and the coordinator's welcome
     /// repeats it ([`protocol::msg::Welcome`]).
     nonce: u64,
@@ -265,6 +267,7 @@ impl AgentNode {
             failsafe: None,
             last_tick: Vec::new(),
             resent: 0,
+            published_before: 0,
             nonce,
             hello_epoch: 0,
             return_began_s: 0.0,
@@ -294,9 +297,16 @@ impl AgentNode {
         self.sim_s
     }
 
-    /// Messages published so far (those sent again included).
+    /// Messages published so far (those sent again, and those its process sent
+    /// before the node, included).
     pub fn published(&self) -> u64 {
-        self.stamper.next_seq() + self.resent
+        self.stamper.next_seq() + self.resent + self.published_before
+    }
+
+    /// Counts `n` messages its process published before the node in its totals.
+    pub fn with_published_before(mut self, n: u64) -> Self {
+        self.published_before = n;
+        self
     }
 
     /// The coordinator repeats the clock of a tick it still waits for (it missed what
