@@ -777,24 +777,13 @@ pub fn plan_coverage_with_swaths(
         ega::run(&problem, ega_params, seed, seeds, on_generation)?;
     let boustro = problem.boustrophedon();
     let b_eval = problem.evaluate(&boustro);
-    // Corners the turn limit forbids (short extra swaths, transitions at a steep angle)
-    // become Dubins arcs that keep line of sight and every covered cell.
-    let mut raw: Vec<Point> = Vec::new();
-    for p in problem.route_points(&run.best) {
-        if raw.last().is_none_or(|q: &Point| (q - p).norm() > 1e-9) {
-            raw.push(p);
-        }
-    }
-    let mut keeper = CoverageKeeper::new(setup.gp, setup.region, params.swath_width_m / 2.0, &raw);
-    let repair = repair_turns(&raw, &setup.turn, setup.gp, Some(&mut keeper));
-    let route = Route::from_points(repair.points, setup.energy, &setup.turn);
-    let covered_cells = covered_cells(setup.gp, setup.region, &route.points, params.swath_width_m);
+    let flown = problem.flown(&run.best);
     Some(CoveragePlan {
-        route,
+        route: flown.route,
         swaths: plan.swaths.clone(),
         sweep_angle_rad: plan.angle_rad,
         chromosome: run.best,
-        covered_cells,
+        covered_cells: flown.covered_cells,
         region_cells: setup.region.len(),
         lower_bound_m: problem.bounds().length_m,
         fitness_history: run.history.iter().map(|h| h.best_fitness).collect(),
@@ -803,8 +792,68 @@ pub fn plan_coverage_with_swaths(
         random_walk_best_fitness: run.random_walk_best.map(|e| e.fitness),
         boustrophedon_length_m: b_eval.length_m,
         boustrophedon_fitness: b_eval.fitness,
-        turn_repairs: repair.repaired,
+        turn_repairs: flown.turn_repairs,
     })
+}
+
+/// A swath order made into the route a UAV flies, as every plan is: exact
+/// transitions, corners the turn limit forbids repaired, covered cells counted.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlownOrder {
+    /// The route, starting at the UAV's position.
+    pub route: Route,
+    /// Region cells within half a swath of the route, row-major.
+    pub covered_cells: Vec<Cell>,
+    /// Corners replaced by Dubins arcs or lattice detours to meet the turn limit.
+    pub turn_repairs: usize,
+}
+
+impl CoverageProblem<'_> {
+    /// `c` as the flown route: the post-processing [`plan_coverage`] gives its best
+    /// chromosome, so that any order (the EGA's, a plain GA's, the boustrophedon one)
+    /// is measured in the same units.
+    pub fn flown(&self, c: &CoverageChromosome) -> FlownOrder {
+        let setup = &self.setup;
+        // Corners the turn limit forbids (short extra swaths, transitions at a steep
+        // angle) become Dubins arcs that keep line of sight and every covered cell.
+        let mut raw: Vec<Point> = Vec::new();
+        for p in self.route_points(c) {
+            if raw.last().is_none_or(|q: &Point| (q - p).norm() > 1e-9) {
+                raw.push(p);
+            }
+        }
+        let width = self.params.swath_width_m;
+        let mut keeper = CoverageKeeper::new(setup.gp, setup.region, width / 2.0, &raw);
+        let repair = repair_turns(&raw, &setup.turn, setup.gp, Some(&mut keeper));
+        let route = Route::from_points(repair.points, setup.energy, &setup.turn);
+        let covered_cells = covered_cells(setup.gp, setup.region, &route.points, width);
+        FlownOrder {
+            route,
+            covered_cells,
+            turn_repairs: repair.repaired,
+        }
+    }
+}
+
+/// The boustrophedon baseline of one region, flown: the swaths [`plan_coverage`]
+/// would cut (same decomposition, same sweep angle), in
+/// [`CoverageProblem::boustrophedon`] order, through [`CoverageProblem::flown`]. No
+/// GA runs. `None` when the region is empty or has no swath.
+pub fn plan_boustrophedon(setup: CoverageSetup<'_>, params: &CoverageParams) -> Option<FlownOrder> {
+    if setup.region.is_empty() {
+        return None;
+    }
+    let plan = decompose(
+        setup.gp,
+        setup.region,
+        params.swath_width_m,
+        &params.candidate_angles,
+    );
+    if plan.swaths.is_empty() {
+        return None;
+    }
+    let problem = CoverageProblem::new(setup, params, &plan);
+    Some(problem.flown(&problem.boustrophedon()))
 }
 
 /// Region cells whose centre is within `swath_width_m / 2` of the polyline, row-major.

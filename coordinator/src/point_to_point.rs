@@ -649,7 +649,9 @@ pub struct PointToPointPlan {
 }
 
 /// Plans S -> D with the EGA. `None` when no feasible route was found (never an
-/// infeasible one).
+/// infeasible one). The run stops at the any-angle reference's quality bound (module
+/// docs), at eq. 3.9 or at MaxGen: [`plan_point_to_point_with`] and
+/// [`StopRule::AtReference`].
 pub fn plan_point_to_point(
     setup: PointToPointSetup<'_>,
     params: &PointToPointParams,
@@ -658,9 +660,48 @@ pub fn plan_point_to_point(
     warm_start: Option<Waypoints>,
     on_generation: impl FnMut(&GenerationStats),
 ) -> Option<PointToPointPlan> {
+    plan_point_to_point_with(
+        setup,
+        params,
+        ega_params,
+        seed,
+        warm_start,
+        StopRule::AtReference,
+        on_generation,
+    )
+}
+
+/// What may stop a point-to-point run besides MaxGen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopRule {
+    /// eq. 3.9, or the best route reaching the any-angle reference's quality bound
+    /// (what the fleet plans with).
+    AtReference,
+    /// eq. 3.9 alone, as the paper's Algorithm 1 has it. With
+    /// `seed_with_any_angle = false` no any-angle path is searched at all, and
+    /// [`PointToPointPlan::reference_length_m`] is `None`.
+    Convergence,
+}
+
+/// [`plan_point_to_point`] with the stop rule chosen.
+pub fn plan_point_to_point_with(
+    setup: PointToPointSetup<'_>,
+    params: &PointToPointParams,
+    ega_params: &EgaParams,
+    seed: u64,
+    warm_start: Option<Waypoints>,
+    stop: StopRule,
+    on_generation: impl FnMut(&GenerationStats),
+) -> Option<PointToPointPlan> {
     let mut problem = PointToPointProblem::new(setup, params);
-    let reference = problem.reference();
-    if let Some(r) = &reference {
+    let reference = if stop == StopRule::AtReference || params.seed_with_any_angle {
+        problem.reference()
+    } else {
+        None
+    };
+    if stop == StopRule::AtReference
+        && let Some(r) = &reference
+    {
         problem.bound_by_shortest_length(field_model::geometry::polyline_length(r));
     }
     let mut seeds: Vec<Waypoints> = warm_start.into_iter().collect();
