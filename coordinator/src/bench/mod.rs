@@ -8,9 +8,16 @@
 //! coverage lower bound; [`PlanBench::table`] is the printed table, the value itself
 //! serialises to the JSON.
 //!
+//! [`field_shapes`] is the field-shapes table (rectangles, an L, an inner obstacle, a
+//! slanted pentagon; one and three UAVs) and [`contenders`] the EGA, a plain GA and the
+//! boustrophedon baseline side by side on the shipped scenarios (issue 17).
+//!
 //! The library reads no clock: the caller passes `now`, a function returning seconds.
 
-use crate::coverage::{CoverageParams, CoverageSetup, plan_coverage};
+pub mod contenders;
+pub mod field_shapes;
+
+use crate::coverage::{CoverageParams, CoverageSetup, plan_boustrophedon, plan_coverage};
 use crate::ega::EgaParams;
 use crate::ega::fitness::FuzzyFitness;
 use crate::error::PlanError;
@@ -119,8 +126,13 @@ pub struct Comparison {
     pub random_walk_m: f64,
     /// Plain GA best length.
     pub plain_m: f64,
-    /// Boustrophedon (coverage) or any-angle reference (point to point) length.
+    /// Boustrophedon order as the GA costs it, before turn repair (coverage), or the
+    /// any-angle reference (point to point), metres.
     pub reference_m: f64,
+    /// Coverage: the boustrophedon order flown, through the same post-processing as
+    /// the EGA's and the plain GA's routes ([`plan_boustrophedon`]), metres; NaN for
+    /// point to point.
+    pub boustrophedon_flown_m: f64,
     /// Fitness Q of the EGA's best.
     pub ega_fitness: f64,
     /// Fitness of the best random walk.
@@ -159,6 +171,8 @@ pub fn compare_coverage(seed: u64, ega: &EgaParams) -> Option<Comparison> {
         random_walk_m: e.random_walk_best_length_m.unwrap_or(f64::NAN),
         plain_m: p.route.length_m,
         reference_m: e.boustrophedon_length_m,
+        boustrophedon_flown_m: plan_boustrophedon(setup, &params)
+            .map_or(f64::NAN, |b| b.route.length_m),
         ega_fitness: e.fitness_history.last().copied().unwrap_or(f64::NAN),
         random_walk_fitness: e.random_walk_best_fitness.unwrap_or(f64::NAN),
         plain_fitness: p.fitness_history.last().copied().unwrap_or(f64::NAN),
@@ -207,6 +221,7 @@ pub fn compare_point_to_point(seed: u64, ega: &EgaParams) -> Option<Comparison> 
         random_walk_m: e.random_walk_best_length_m.unwrap_or(f64::NAN),
         plain_m,
         reference_m: e.reference_length_m.unwrap_or(f64::NAN),
+        boustrophedon_flown_m: f64::NAN,
         ega_fitness: e.history.last().map_or(f64::NAN, |h| h.best_fitness),
         random_walk_fitness: e.history.first().map_or(f64::NAN, |h| h.best_fitness),
         plain_fitness: p
@@ -220,7 +235,7 @@ pub fn compare_point_to_point(seed: u64, ega: &EgaParams) -> Option<Comparison> 
 pub fn comparison_table(seeds: &[u64]) -> String {
     let ega = EgaParams::default();
     let mut out = String::from(
-        "| problem | seed | EGA m (Q) | best random walk m (Q) | plain GA m (Q) | reference m |\n|---|---|---|---|---|---|\n",
+        "| problem | seed | EGA m (Q) | best random walk m (Q) | plain GA m (Q) | boustrophedon flown m | reference m |\n|---|---|---|---|---|---|---|\n",
     );
     for &s in seeds {
         for c in [compare_coverage(s, &ega), compare_point_to_point(s, &ega)]
@@ -229,7 +244,7 @@ pub fn comparison_table(seeds: &[u64]) -> String {
         {
             let _ = writeln!(
                 out,
-                "| {} | {} | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} |",
+                "| {} | {} | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} ({:.4}) | {} | {:.1} |",
                 c.problem,
                 c.seed,
                 c.ega_m,
@@ -238,11 +253,21 @@ pub fn comparison_table(seeds: &[u64]) -> String {
                 c.random_walk_fitness,
                 c.plain_m,
                 c.plain_fitness,
+                flown_text(c.boustrophedon_flown_m),
                 c.reference_m
             );
         }
     }
     out
+}
+
+/// A flown boustrophedon length as a table cell ("-" where there is none).
+pub fn flown_text(m: f64) -> String {
+    if m.is_nan() {
+        "-".into()
+    } else {
+        format!("{m:.1}")
+    }
 }
 
 /// The scale targets the bench table states: partition plus all plans within this
