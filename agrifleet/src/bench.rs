@@ -5,10 +5,15 @@
 //!   ([`drone_agent::bench::replan_comparison`]);
 //! - `bench bus`: bus latency and throughput per backend
 //!   ([`protocol::bench::run_bus_bench`]);
-//! - `bench plan`: plan time at scale, coverage ratio and imbalance per scenario, and
-//!   the EGA against its own random walks and a plain GA ([`coordinator::bench`]);
-//! - `bench table51`: the paper's Table 5.1 with all twelve rows
-//!   ([`baselines::run_table`]); the EGA, ID* and EGA+ID* rows are wired here;
+//! - `bench plan`: plan time at scale, coverage ratio and imbalance per scenario, the
+//!   field-shapes table (route over area / swath on generated rectangles, an L, an
+//!   inner obstacle and a slanted pentagon, one and three UAVs), the EGA, a plain GA
+//!   and the boustrophedon order on the shipped scenarios, and the EGA against its own
+//!   random walks and a plain GA ([`coordinator::bench`]);
+//! - `bench table51`: the paper's Table 5.1 with all twelve rows, its EGA row as two
+//!   (the EGA as the paper describes it, and as the fleet plans: seeded with the
+//!   any-angle path) ([`baselines::run_table`]); the EGA, ID* and EGA+ID* rows are
+//!   wired here;
 //! - `bench latency F.mcap`: the sensed -> applied latency of a flight log;
 //! - `bench fuzz`: every message handler fed generated and mutated messages
 //!   ([`crate::fuzz`]);
@@ -22,11 +27,15 @@
 
 use anyhow::{Context, Result, anyhow};
 use baselines::{
-    BoxedPlanner, Curve, CurveKind, ExternalPlanners, Failure, FailureKind, FnPlanner, PlanOutcome,
-    Problem, TableMap, paper_lineup, paper_problem, random_problem,
+    BoxedPlanner, Curve, CurveKind, EGA_PAPER_ROW, EGA_SEEDED_ROW, ExternalPlanners, Failure,
+    FailureKind, FnPlanner, PlanOutcome, Problem, TABLE_ROWS, TableMap, paper_lineup,
+    paper_problem, random_problem,
 };
 use clap::{Args, Subcommand};
-use coordinator::fleet::{FleetPlanInput, MissionKind, UavPlan, plan_fleet};
+use coordinator::fleet::{FleetPlanInput, MissionKind, UavPlan, plan_fleet, uav_seed};
+use coordinator::point_to_point::{
+    PointToPointParams, PointToPointPlan, PointToPointSetup, StopRule, plan_point_to_point_with,
+};
 use drone_agent::agent::RoutePlan;
 use drone_agent::idstar::smoothing::Trajectory;
 use drone_agent::idstar::{DetourQuery, IdStar, IdStarParams, Rejoin, ReplanOutcome, UnsafeReason};
@@ -55,8 +64,8 @@ pub enum BenchWhat {
     Replan(ReplanBenchArgs),
     /// Bus round-trip latency and throughput per backend, and recorder throughput.
     Bus(BusBenchArgs),
-    /// Plan time and coverage ratio per shipped scenario and at scale; EGA against
-    /// its random walks and a plain GA.
+    /// Plan time and coverage ratio per shipped scenario and at scale; generated field
+    /// shapes with one and three UAVs; EGA, plain GA and boustrophedon side by side.
     Plan(PlanBenchArgs),
     /// The paper's Table 5.1: all twelve planners on the paper map (and random maps
     /// like it), same seeds; writes table51.md, table51.json and table51_paper.svg.
@@ -139,7 +148,8 @@ pub struct Table51Args {
     /// Random maps like the paper's, besides it.
     #[arg(long, default_value_t = 0)]
     pub random: u64,
-    /// Only these planners (comma-separated row names, e.g. `A*,EGA,EGA+ID*`).
+    /// Only these planners (comma-separated row names, e.g. `A*,EGA,EGA+ID*`; `EGA`
+    /// names both EGA rows).
     #[arg(long)]
     pub only: Option<String>,
     /// Folder to write table51.md, table51.json and table51_paper.svg into.
@@ -410,6 +420,7 @@ struct ComparisonRow {
     ega_m: f64,
     random_walk_m: f64,
     plain_ga_m: f64,
+    boustrophedon_flown_m: f64,
     reference_m: f64,
     ega_fitness: f64,
     random_walk_fitness: f64,
@@ -438,6 +449,7 @@ fn plan(args: &PlanBenchArgs) -> Result<ExitCode> {
                 ega_m: c.ega_m,
                 random_walk_m: c.random_walk_m,
                 plain_ga_m: c.plain_m,
+                boustrophedon_flown_m: c.boustrophedon_flown_m,
                 reference_m: c.reference_m,
                 ega_fitness: c.ega_fitness,
                 random_walk_fitness: c.random_walk_fitness,
@@ -445,19 +457,30 @@ fn plan(args: &PlanBenchArgs) -> Result<ExitCode> {
             });
         }
     }
+    eprintln!("the EGA, a plain GA and the boustrophedon order on the shipped scenarios...");
+    let contenders = coordinator::bench::contenders::shipped_comparisons(&now);
+    eprintln!("field shapes...");
+    let shapes = coordinator::bench::field_shapes::field_shape_rows(&now);
     let mut t = String::from("Planning per case (as `agrifleet plan` plans it)\n\n");
     t.push_str(&pb.table());
+    t.push_str(&field_shapes_text(&shapes, &pb));
+    t.push_str(
+        "\nEGA, plain GA and boustrophedon order on each shipped coverage scenario: same partition, regions, swaths and seeds, every route through the same post-processing (exact transitions, turn repair); length m (ratio to the lower bound = reachable free G' area / swath, covered fraction)\n\n",
+    );
+    t.push_str(&coordinator::bench::contenders::comparison_markdown(
+        &contenders,
+    ));
     if !rows.is_empty() {
         t.push_str(
-            "\nEGA against the best random walk of its initial population and a plain GA (same seed; lengths in m, fitness Q in brackets, higher is better: the EGA maximises Q)\n\n",
+            "\nEGA against the best random walk of its initial population, a plain GA and the boustrophedon order flown (same seed; lengths in m, fitness Q in brackets, higher is better: the EGA maximises Q; reference: coverage, the boustrophedon order as the GA costs it before turn repair; S->D, the any-angle path)\n\n",
         );
         t.push_str(
-            "| problem | seed | EGA m (Q) | best random walk m (Q) | plain GA m (Q) | reference m |\n|---|---|---|---|---|---|\n",
+            "| problem | seed | EGA m (Q) | best random walk m (Q) | plain GA m (Q) | boustrophedon flown m | reference m |\n|---|---|---|---|---|---|---|\n",
         );
         for c in &rows {
             let _ = writeln!(
                 t,
-                "| {} | {} | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} |",
+                "| {} | {} | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} ({:.4}) | {} | {:.1} |",
                 c.problem,
                 c.seed,
                 c.ega_m,
@@ -466,6 +489,7 @@ fn plan(args: &PlanBenchArgs) -> Result<ExitCode> {
                 c.random_walk_fitness,
                 c.plain_ga_m,
                 c.plain_ga_fitness,
+                coordinator::bench::flown_text(c.boustrophedon_flown_m),
                 c.reference_m
             );
         }
@@ -473,14 +497,62 @@ fn plan(args: &PlanBenchArgs) -> Result<ExitCode> {
     let mut json = serde_json::to_value(&pb)?;
     if let Value::Object(m) = &mut json {
         m.insert("comparison".into(), serde_json::to_value(&rows)?);
+        m.insert("field_shapes".into(), serde_json::to_value(&shapes)?);
+        let contenders_json: Vec<Value> = contenders
+            .iter()
+            .map(|c| match c {
+                Ok(c) => serde_json::to_value(c).unwrap_or(Value::Null),
+                Err(e) => json!({ "error": e }),
+            })
+            .collect();
+        m.insert("contenders".into(), Value::Array(contenders_json));
     }
     emit(&args.output, &t, json)?;
-    let failed = pb.rows.iter().any(|r| r.error.is_some());
+    let failed = pb.rows.iter().any(|r| r.error.is_some())
+        || shapes.iter().any(|r| r.error.is_some())
+        || contenders.iter().any(|c| c.is_err());
     Ok(if failed {
         ExitCode::FAILURE
     } else {
         ExitCode::SUCCESS
     })
+}
+
+/// The field-shapes table with its heading, and the ratios of the shipped 01 and 02
+/// to their lower bound (from the per-case table) against issue 17's targets.
+fn field_shapes_text(
+    shapes: &[coordinator::bench::field_shapes::FieldShapeRow],
+    pb: &coordinator::bench::PlanBench,
+) -> String {
+    use coordinator::bench::field_shapes::{
+        TARGET_RATIO_ELSEWHERE, TARGET_THREE_OVER_ONE, field_shape_table,
+    };
+    let mut t = String::from(
+        "\nField shapes (issue 17), 1 m grid, scenario 01's UAV (1.5 m margin, 90 deg turns), starts placed by the loader on the south edge (the pentagon's 6 m inside its slanted south edge: the loader's own choice there is blocked in G'). Area = reachable free cells of G' x cell area (the lower bound `agrifleet plan` reports); the polygon's own area beside it. The Fields2Cover column is Fields2Cover 2.1's published figure as issue 17 quotes it, not run here.\n\n",
+    );
+    t.push_str(&field_shape_table(shapes));
+    let _ = writeln!(
+        t,
+        "\nTargets (issue 17): one UAV at or below Fields2Cover's figure where given, else <= {TARGET_RATIO_ELSEWHERE}, with full coverage; three UAVs total <= {TARGET_THREE_OVER_ONE} x the one-UAV route."
+    );
+    for (case, target) in [
+        ("01_single_uav_open_field", 1.12),
+        ("02_small_orchard", 1.35),
+    ] {
+        if let Some(r) = pb.rows.iter().find(|r| r.case == case && r.error.is_none()) {
+            let _ = writeln!(
+                t,
+                "{case}: route / lower bound (reachable free G' area / swath) {:.4}, target <= {target}: {}",
+                r.length_over_lower_bound,
+                if r.length_over_lower_bound <= target {
+                    "met"
+                } else {
+                    "not met"
+                }
+            );
+        }
+    }
+    t
 }
 
 // ---------------------------------------------------------------------------------
@@ -576,9 +648,9 @@ impl PaperPlanners {
         p
     }
 
-    /// The EGA's route for `problem`: `plan_fleet` with `MissionKind::PointToPoint` on the
-    /// problem's G, start and goal, the paper scenario's other settings, `seed`.
-    pub fn ega(&self, problem: &Problem, seed: u64) -> Result<UavPlan, Failure> {
+    /// The fleet planning input of `problem`: the problem's G, start and goal, the
+    /// paper scenario's other settings, `seed`, one thread.
+    fn point_to_point_input(&self, problem: &Problem, seed: u64) -> FleetPlanInput {
         let mut input = self.template.clone();
         input.grid = problem.grid().clone();
         input.starts = vec![problem.start()];
@@ -589,6 +661,15 @@ impl PaperPlanners {
         input.max_turn_rad = problem.max_turn_rad();
         input.seed = seed;
         input.threads = 1;
+        input
+    }
+
+    /// The EGA's route for `problem` as the fleet plans it (row [`EGA_SEEDED_ROW`]):
+    /// `plan_fleet` with `MissionKind::PointToPoint` on [`Self::point_to_point_input`].
+    /// The population is seeded with the any-angle shortest path and the run stops at
+    /// the quality bound of that same path.
+    pub fn ega(&self, problem: &Problem, seed: u64) -> Result<UavPlan, Failure> {
+        let input = self.point_to_point_input(problem, seed);
         match plan_fleet(&input, None) {
             Ok(plan) => plan.uavs.into_iter().next().ok_or_else(|| {
                 Failure::new(
@@ -600,7 +681,74 @@ impl PaperPlanners {
         }
     }
 
-    /// The EGA row: its route flown as is.
+    /// The EGA on `problem` called directly on the same input as [`Self::ega`] (same
+    /// G', parameters and UAV seed), with the any-angle seed on or off and the stop
+    /// rule given. `None` when no feasible route was found.
+    fn point_to_point_plan(
+        &self,
+        problem: &Problem,
+        seed: u64,
+        seed_with_any_angle: bool,
+        stop: StopRule,
+    ) -> Result<PointToPointPlan, Failure> {
+        let input = self.point_to_point_input(problem, seed);
+        let gp = input
+            .refined()
+            .map_err(|e| Failure::new(FailureKind::EndBlocked, format!("EGA: {e}")))?;
+        let setup = PointToPointSetup {
+            g: &input.grid,
+            gp: &gp,
+            start: problem.start(),
+            goal: problem.goal(),
+            energy: &input.energy,
+            turn: input.turn_limit(),
+            fitness: &input.fitness,
+            uncertainty: None,
+        };
+        let params = PointToPointParams {
+            seed_with_any_angle,
+            ..input.point_to_point.clone()
+        };
+        plan_point_to_point_with(
+            setup,
+            &params,
+            &input.ega,
+            uav_seed(input.seed, 0),
+            None,
+            stop,
+            |_| {},
+        )
+        .ok_or_else(|| {
+            Failure::new(
+                FailureKind::BudgetExhausted,
+                "EGA: no feasible route within MaxGen generations",
+            )
+        })
+    }
+
+    /// The EGA as the paper describes it (row [`EGA_PAPER_ROW`]): random-walk initial
+    /// population only (no any-angle seed, and no any-angle search at all), no quality
+    /// bound: it runs until eq. 3.9 holds K generations or MaxGen.
+    pub fn ega_paper(&self, problem: &Problem, seed: u64) -> Result<PointToPointPlan, Failure> {
+        self.point_to_point_plan(problem, seed, false, StopRule::Convergence)
+    }
+
+    /// The paper EGA row: its route flown as is.
+    pub fn ega_paper_outcome(&self, problem: &Problem, seed: u64) -> PlanOutcome {
+        match self.ega_paper(problem, seed) {
+            Ok(p) => PlanOutcome::success(
+                p.route.points,
+                p.history.len(),
+                Some(Curve {
+                    kind: CurveKind::DistanceToTarget,
+                    values: p.history.iter().map(|h| h.distance_to_target_m).collect(),
+                }),
+            ),
+            Err(f) => PlanOutcome::failed(f, Vec::new(), 0, None),
+        }
+    }
+
+    /// The seeded EGA row: its route flown as is.
     pub fn ega_outcome(&self, problem: &Problem, seed: u64) -> PlanOutcome {
         match self.ega(problem, seed) {
             Ok(u) => PlanOutcome::success(
@@ -806,13 +954,19 @@ fn sampled(t: &Trajectory, cell_m: f64, s: Point, d: Point) -> Vec<Point> {
     out
 }
 
-/// All twelve planners of Table 5.1 in the paper's order.
+/// All twelve planners of Table 5.1 in the paper's order, its EGA row as two: the
+/// EGA as the paper describes it, then as the fleet plans with it ([`TABLE_ROWS`]).
 pub fn lineup(paper: &PaperPlanners) -> Vec<BoxedPlanner> {
-    let (a, b, c) = (paper.clone(), paper.clone(), paper.clone());
+    let (a, b, c, d) = (paper.clone(), paper.clone(), paper.clone(), paper.clone());
     paper_lineup(ExternalPlanners {
-        ega: Some(Box::new(FnPlanner::new("EGA", move |p: &Problem, seed| {
-            a.ega_outcome(p, seed)
-        }))),
+        ega_paper: Some(Box::new(FnPlanner::new(
+            EGA_PAPER_ROW,
+            move |p: &Problem, seed| d.ega_paper_outcome(p, seed),
+        ))),
+        ega: Some(Box::new(FnPlanner::new(
+            EGA_SEEDED_ROW,
+            move |p: &Problem, seed| a.ega_outcome(p, seed),
+        ))),
         idstar: Some(Box::new(FnPlanner::new(
             "ID*",
             move |p: &Problem, _seed| b.idstar_outcome(p),
@@ -841,15 +995,17 @@ fn table51(args: &Table51Args) -> Result<ExitCode> {
     let lineup: Vec<BoxedPlanner> = lineup(&planners)
         .into_iter()
         .filter(|p| {
-            only.as_ref()
-                .is_none_or(|o| o.iter().any(|n| n == p.name()))
+            only.as_ref().is_none_or(|o| {
+                o.iter()
+                    .any(|n| n == p.name() || (n == "EGA" && p.name().starts_with("EGA (")))
+            })
         })
         .collect();
     if lineup.is_empty() {
         return Err(anyhow!(
             "--only {:?} names no planner; the rows are {}",
             args.only.as_deref().unwrap_or(""),
-            baselines::PAPER_ROWS.join(", ")
+            TABLE_ROWS.join(", ")
         ));
     }
     let seeds: Vec<u64> = (0..args.seeds).collect();
@@ -910,4 +1066,67 @@ fn table51(args: &Table51Args) -> Result<ExitCode> {
 
 fn display(p: &Path) -> String {
     p.display().to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paper_ega_row_is_unseeded_and_runs_its_generations() -> Result<()> {
+        let planners = PaperPlanners::from_shipped()?;
+        let problem = paper_problem();
+        let ega = &planners.template.ega;
+        let paper = planners
+            .ega_paper(&problem, 0)
+            .map_err(|f| anyhow!("paper EGA: {}", f.detail))?;
+        let seeded = planners
+            .point_to_point_plan(&problem, 0, true, StopRule::AtReference)
+            .map_err(|f| anyhow!("seeded EGA: {}", f.detail))?;
+        // No any-angle path went in, and none was even searched.
+        assert_eq!(paper.seed_length_m, None);
+        assert_eq!(paper.reference_length_m, None);
+        let seed_m = seeded.seed_length_m.expect("the seeded run has its seed");
+        // The initial population's best is its best random walk, and no walk is the
+        // any-angle path: the seeded run starts at the seed, the paper run above it.
+        let first = paper.history[0];
+        assert!(first.best_feasible, "a feasible walk in generation 0");
+        assert_eq!(Some(first.best_length_m), paper.random_walk_best_length_m);
+        assert!(
+            first.best_length_m > seed_m,
+            "initial best {} m is not above the any-angle seed's {seed_m} m",
+            first.best_length_m
+        );
+        assert_eq!(seeded.history[0].best_length_m, seed_m);
+        // No quality bound: only eq. 3.9 (K quiet generations) or MaxGen stops it,
+        // while the seeded run stops at its bound after one generation.
+        let generations = paper.history.len() - 1;
+        assert!(
+            generations >= ega.stall_generations.min(ega.max_generations),
+            "{generations} generations, K = {}",
+            ega.stall_generations
+        );
+        assert_eq!(
+            seeded.history.len(),
+            2,
+            "initial population + one generation"
+        );
+        // The seeded row is plan_fleet's route, unchanged by this path.
+        let fleet = planners
+            .ega(&problem, 0)
+            .map_err(|f| anyhow!("fleet EGA: {}", f.detail))?;
+        assert_eq!(fleet.route, seeded.route.points);
+        Ok(())
+    }
+
+    #[test]
+    fn the_table51_lineup_names_both_ega_rows() -> Result<()> {
+        let planners = PaperPlanners::from_shipped()?;
+        let names: Vec<String> = lineup(&planners)
+            .iter()
+            .map(|p| p.name().to_string())
+            .collect();
+        assert_eq!(names, TABLE_ROWS);
+        Ok(())
+    }
 }

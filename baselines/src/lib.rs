@@ -74,7 +74,8 @@ pub use problem::{PAPER_MAX_TURN_RAD, Problem};
 pub use pso::{Pso, PsoParams};
 pub use qlearning::{QLearning, QLearningParams};
 pub use registry::{
-    BoxedPlanner, ExternalPlanners, FnPlanner, PAPER_ROWS, baseline_planners, paper_lineup,
+    BoxedPlanner, EGA_PAPER_ROW, EGA_SEEDED_ROW, ExternalPlanners, FnPlanner, PAPER_ROWS,
+    TABLE_ROWS, baseline_planners, paper_lineup,
 };
 pub use report::{to_json, to_markdown, to_svg};
 pub use table::{Row, Run, Table, TableMap, run_table};

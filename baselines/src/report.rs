@@ -110,8 +110,16 @@ pub const PAPER_TABLE_5_1: [PaperRow; 12] = [
     },
 ];
 
-/// The paper's row for a planner name, if it has one.
+/// The paper's row for a planner name, if it has one. Both of this project's EGA rows
+/// ([`crate::registry::EGA_PAPER_ROW`], [`crate::registry::EGA_SEEDED_ROW`]) stand
+/// beside the paper's one "EGA" row.
 pub fn paper_row(name: &str) -> Option<&'static PaperRow> {
+    let name = if name == crate::registry::EGA_PAPER_ROW || name == crate::registry::EGA_SEEDED_ROW
+    {
+        "EGA"
+    } else {
+        name
+    };
     PAPER_TABLE_5_1.iter().find(|r| r.name == name)
 }
 
@@ -248,6 +256,15 @@ pub fn to_markdown(table: &Table) -> String {
     if !any {
         let _ = writeln!(out, "- none");
     }
+    let has = |name: &str| table.rows.iter().any(|r| r.planner == name);
+    if has(crate::registry::EGA_PAPER_ROW) || has(crate::registry::EGA_SEEDED_ROW) {
+        let _ = writeln!(
+            out,
+            "\nThe two EGA rows: *{}* is the EGA as the paper describes it (random-walk initial population, no any-angle seed, no quality bound, stopped by eq. 3.9 or MaxGen); *{}* is the EGA as the fleet plans with it (the any-angle shortest path joins the population and the run stops once the best route reaches a bound computed from that same path), so it measures the any-angle search. EGA+ID* flies the seeded EGA's route.",
+            crate::registry::EGA_PAPER_ROW,
+            crate::registry::EGA_SEEDED_ROW
+        );
+    }
     let _ = writeln!(
         out,
         "\nColumns: *Valid* = route from S to D keeping the margin from every obstacle square of G and the turn limit (heading change per cell of travel); *Feasible* = the same without the turn limit. Length and ratio are medians over feasible runs; inflections, turns and clearance over the routes each planner claimed; time is wall time of the planning call alone. *vs EGA+ID\\** compares median lengths with the EGA+ID\\* row when it is present; the paper's claim follows in brackets. The paper's *accuracy* is not defined in its text and has no counterpart here."
@@ -265,9 +282,9 @@ pub fn from_json(text: &str) -> Result<Table, BaselineError> {
     Ok(serde_json::from_str(text)?)
 }
 
-const PALETTE: [&str; 12] = [
+const PALETTE: [&str; 13] = [
     "#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-    "#bcbd22", "#17becf", "#000080", "#b8860b",
+    "#bcbd22", "#17becf", "#000080", "#b8860b", "#00a0a0",
 ];
 
 /// An SVG picture of map `map` of the table: G's obstacles (dark), G's margin band as

@@ -20,6 +20,7 @@ fn table_has_a_row_per_planner_and_round_trips_through_json() {
     });
     let idstar = FnPlanner::new("ID*", |_: &baselines::Problem, _| PlanOutcome::default());
     let planners = paper_lineup(ExternalPlanners {
+        ega_paper: None,
         ega: Some(Box::new(ega)),
         idstar: Some(Box::new(idstar)),
         ega_idstar: None,
