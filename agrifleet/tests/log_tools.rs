@@ -449,11 +449,11 @@ fn bench_table51_writes_the_table_with_every_row() {
         .collect();
     assert_eq!(
         rows,
-        baselines::PAPER_ROWS,
-        "a row per planner, in the paper's order"
+        baselines::TABLE_ROWS,
+        "a row per planner, in the paper's order, its EGA row as two"
     );
     let md = std::fs::read_to_string(t51.join("table51.md")).expect("md");
-    for row in baselines::PAPER_ROWS {
+    for row in baselines::TABLE_ROWS {
         assert!(md.contains(&format!("| {row} |")), "{row} in the Markdown");
     }
 }
