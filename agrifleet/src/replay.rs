@@ -28,7 +28,7 @@ use serde::de::DeserializeOwned;
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -427,8 +427,54 @@ pub struct VerifyReport {
     pub planners: Vec<PlannerTally>,
     /// Every call that did not match.
     pub failures: Vec<CallResult>,
-    /// True when every call matched (and there was at least a readable log).
+    /// The mission rebuilt from the log's inputs, when the log is a coordinator's (it
+    /// names its epoch and holds the scenario).
+    pub mission: Option<MissionCheck>,
+    /// True when every call matched and the rebuilt mission's outputs equal the
+    /// logged ones (and there was at least a readable log).
     pub ok: bool,
+}
+
+/// The coordinator's mission rebuilt from the agents' messages its log holds
+/// ([`coordinator::mission::rebuild`]), each output compared with the logged one.
+#[derive(Clone, Debug, Serialize)]
+pub struct MissionCheck {
+    /// Ticks rebuilt and closed.
+    pub ticks: u64,
+    /// Outputs compared, all equal up to `divergence`.
+    pub outputs_compared: u64,
+    /// The first difference, if any.
+    pub divergence: Option<String>,
+    /// Wall time of the rebuild, seconds.
+    pub wall_s: f64,
+}
+
+/// Rebuilds the mission of a coordinator's log, if it is one: the messages the
+/// fleet's checks admit (the epoch of its metadata), the scenario of its first
+/// scenario text.
+fn check_mission(path: &Path) -> Result<Option<MissionCheck>> {
+    let started = Instant::now();
+    let log = crate::inspect::load(path)?;
+    if log.epoch.is_none() {
+        return Ok(None);
+    }
+    let Some(text) = log.messages.iter().find_map(|m| match &m.envelope.body {
+        Body::ScenarioText(s) => Some(s.clone()),
+        _ => None,
+    }) else {
+        return Ok(None);
+    };
+    let scenario = scenarios::Scenario::parse(&text.text, &text.origin)
+        .with_context(|| format!("the logged scenario {}", text.origin))?;
+    let envelopes: Vec<_> = log.messages.into_iter().map(|m| m.envelope).collect();
+    let r = coordinator::mission::rebuild::rebuild(scenario, &envelopes)
+        .map_err(|e| anyhow!("rebuilding the mission: {e}"))?;
+    Ok(Some(MissionCheck {
+        ticks: r.ticks,
+        outputs_compared: r.outputs_compared,
+        divergence: r.divergence,
+        wall_s: started.elapsed().as_secs_f64(),
+    }))
 }
 
 fn rerun(call: &Call) -> Verdict {
@@ -754,6 +800,7 @@ fn verify(args: &ReplayArgs) -> Result<ExitCode> {
             });
         }
     }
+    let mission = check_mission(&args.log)?;
     let report = VerifyReport {
         log: args.log.display().to_string(),
         log_complete: complete,
@@ -761,7 +808,8 @@ fn verify(args: &ReplayArgs) -> Result<ExitCode> {
         threads,
         wall_s: started.elapsed().as_secs_f64(),
         planners: tallies.into_values().collect(),
-        ok: failures.is_empty(),
+        ok: failures.is_empty() && mission.as_ref().is_none_or(|m| m.divergence.is_none()),
+        mission,
         failures,
     };
     if args.json {
@@ -859,15 +907,44 @@ fn verify_text(r: &VerifyReport, stopped: Option<&str>) -> String {
             t.planner, t.calls, t.matched, t.differed, t.errors, t.recorded_s, t.rerun_s
         );
     }
+    if r.mission.is_none() {
+        let _ = writeln!(
+            s,
+            "\nmission          not rebuilt: the log names no mission epoch or holds no scenario (not a coordinator's log)"
+        );
+    }
+    if let Some(m) = &r.mission {
+        let _ = writeln!(
+            s,
+            "\nmission          rebuilt from the log's agent messages: {} ticks, {} outputs compared in {:.2} s: {}",
+            m.ticks,
+            m.outputs_compared,
+            m.wall_s,
+            m.divergence.as_ref().map_or(
+                "every one equal to the logged one".to_string(),
+                |d| format!("DIFFERS: {d}")
+            )
+        );
+    }
     if r.ok {
         let _ = writeln!(
             s,
-            "\nOK: every recorded planning call reproduced bit for bit{}",
+            "\nOK: every recorded planning call reproduced bit for bit{}{}",
             if r.calls == 0 {
                 " (the log holds none)"
             } else {
                 ""
+            },
+            if r.mission.is_some() {
+                ", and so did the mission"
+            } else {
+                ""
             }
+        );
+    } else if r.failures.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nFAILED: the rebuilt mission differs from the logged one"
         );
     } else {
         let _ = writeln!(

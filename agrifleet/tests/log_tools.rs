@@ -62,7 +62,15 @@ fn rewrite(input: &Path, output: &Path, mut change: impl FnMut(&str, Vec<u8>) ->
         .cloned()
         .expect("the log names its fleet");
     let fleet = FleetId::new(&fleet).expect("a valid fleet id");
-    let mut writer = LogWriter::create(output, &fleet, &LogOptions::default()).expect("writer");
+    // The coordinator's epoch, so the rewritten log is still its mission's.
+    let options = LogOptions {
+        epoch: reader
+            .metadata()
+            .get(protocol::log::EPOCH_KEY)
+            .and_then(|e| u64::from_str_radix(e.trim_start_matches("0x"), 16).ok()),
+        ..LogOptions::default()
+    };
+    let mut writer = LogWriter::create(output, &fleet, &options).expect("writer");
     for m in reader.messages().expect("messages") {
         let m = m.expect("a readable message");
         let bytes = change(&m.topic, m.payload);
@@ -205,8 +213,14 @@ fn replay_verify_reproduces_every_call() {
     );
     assert!(out.stdout.contains("ega.fleet"), "{}", out.stdout);
     assert!(
+        out.stdout.contains(
+            "OK: every recorded planning call reproduced bit for bit, and so did the mission"
+        ),
+        "{}",
         out.stdout
-            .contains("OK: every recorded planning call reproduced bit for bit"),
+    );
+    assert!(
+        out.stdout.contains("every one equal to the logged one"),
         "{}",
         out.stdout
     );
@@ -255,6 +269,13 @@ fn replay_verify_names_the_call_whose_inputs_changed() {
     assert!(
         out.stdout.contains("outputs."),
         "names what differed:\n{}",
+        out.stdout
+    );
+    // The mission rebuilt from the log makes the record the log should hold.
+    assert!(
+        out.stdout
+            .contains("a PlanningRecord at 0.000 s, differs from the logged one"),
+        "{}",
         out.stdout
     );
 

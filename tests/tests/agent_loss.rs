@@ -1,6 +1,7 @@
 //! An agent killed mid-mission: the coordinator sees its liveliness token vanish,
 //! hands its uncovered cells to the others, and the mission still completes; the agent
-//! restarted says it cannot join the mission in flight.
+//! restarted says it cannot join the mission in flight; the coordinator's log
+//! rebuilds the mission, loss and all.
 
 use agrifleet_tests::{OrchardFleet, free_port, read_report, scratch, wait_status};
 use std::time::Duration;
@@ -67,4 +68,14 @@ fn killed_agent_is_replaced_and_coverage_completes() {
         .collect();
     assert_eq!(lost, vec![1]);
     assert_eq!(report.collisions, 0);
+    // The coordinator's log rebuilds its mission, the loss included (the log holds no
+    // liveliness: the next clock's barrier says who was given up).
+    let out = agrifleet_tests::run(
+        dir.path(),
+        &["replay", "--verify", "fleet.mcap"],
+        Duration::from_secs(120),
+    );
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{said}");
+    assert!(said.contains("every one equal to the logged one"), "{said}");
 }

@@ -21,6 +21,7 @@
 //! same scenario and seed give the same report whatever the transport.
 
 mod credit;
+pub mod rebuild;
 mod records;
 mod report;
 #[cfg(test)]
