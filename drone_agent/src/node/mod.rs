@@ -169,9 +169,15 @@ pub struct AgentNode {
     /// Wall seconds, for the timings of debug lines only (0 unless given).
     wall: Box<dyn Fn() -> f64 + Send>,
     failsafe: Option<Failsafe>,
-    /// What closed the last tick flown (its obstacle reports and telemetry), sent again
-    /// when the coordinator asks for that tick again (its clock repeated).
-    last_tick: Vec<Envelope>,
+    /// What closed each of the last [`CLOSED_KEPT`] ticks flown (its obstacle reports
+    /// and telemetry), oldest first, sent again when the coordinator asks for such a
+    /// tick again (its clock repeated, or a coordinator resumed from a log that ends
+    /// before it).
+    closed: std::collections::VecDeque<(u64, Vec<Envelope>)>,
+    /// The newest tick a clock named since the coordinator was last (re)found: only
+    /// that tick's clock, if flown already, asks for it again (an older one still
+    /// queued was overtaken).
+    newest_clock: u64,
     /// Messages sent again that way: they count as published.
     resent: u64,
     /// Messages its process published before the node (they count as published).
@@ -189,6 +195,11 @@ pub struct AgentNode {
 
 /// A tick's length on the agent's own clock when no clock ever said one, seconds.
 const OWN_STEP_S: f64 = 0.5;
+
+/// Ticks whose closing messages an agent keeps to send again: more than a
+/// coordinator's log can lag behind the fleet at time factor inf (its recorder
+/// flushes every second).
+pub const CLOSED_KEPT: usize = 1024;
 
 impl AgentNode {
     /// The agent of `uav` in `scenario`, flying sub-steps of `sub_step_s` seconds and
@@ -265,7 +276,8 @@ impl AgentNode {
             ticks: 0,
             wall: Box::new(|| 0.0),
             failsafe: None,
-            last_tick: Vec::new(),
+            closed: std::collections::VecDeque::new(),
+            newest_clock: 0,
             resent: 0,
             published_before: 0,
             nonce,
@@ -309,36 +321,40 @@ impl AgentNode {
         self
     }
 
-    /// The coordinator repeats the clock of a tick it still waits for (it missed what
-    /// closed it: a link that dropped, a coordinator frozen past its lease): when that
-    /// is the tick this agent flew last, sends again what closed it, same messages.
-    /// Clocks of ticks flown before are dropped. Returns whether it sent anything.
+    /// The coordinator sends the clock of a tick this agent flew already: it still
+    /// waits for what closed it (a link that dropped, a coordinator frozen past its
+    /// lease), or it was resumed from a log that ends before it. Sends again what
+    /// closed each such tick it keeps, same messages, oldest tick first; clocks of
+    /// ticks it no longer keeps are dropped. Returns whether it sent anything.
     pub fn answer_repeats(&mut self, wire: &mut dyn Wire) -> Result<bool, NodeError> {
-        let flown = self.next_tick.saturating_sub(1);
         let old: Vec<u64> = self
             .inbox
             .clocks
             .range(..self.next_tick)
             .map(|(k, _)| *k)
             .collect();
-        let asked = old.contains(&flown) && flown > 0;
+        let mut sent = false;
         for k in old {
             self.inbox.clocks.remove(&k);
+            if k < self.newest_clock {
+                continue;
+            }
+            let Some((_, messages)) = self.closed.iter().find(|(t, _)| *t == k) else {
+                continue;
+            };
+            tracing::info!(
+                uav = self.me,
+                tick = k,
+                messages = messages.len(),
+                "the coordinator asks for a tick flown already; sending what closed it again"
+            );
+            for env in messages {
+                wire.publish(env)?;
+                self.resent += 1;
+            }
+            sent |= !messages.is_empty();
         }
-        if !asked || self.last_tick.is_empty() {
-            return Ok(false);
-        }
-        tracing::info!(
-            uav = self.me,
-            tick = flown,
-            messages = self.last_tick.len(),
-            "the coordinator asks for the tick again; sending it again"
-        );
-        for env in &self.last_tick {
-            wire.publish(env)?;
-            self.resent += 1;
-        }
-        Ok(true)
+        Ok(sent)
     }
 
     fn out<'a>(stamper: &'a mut Stamper, wire: &'a mut dyn Wire) -> Out<'a> {
@@ -360,6 +376,11 @@ impl AgentNode {
         let Some(env) = self.guard.admit(topic, payload) else {
             return;
         };
+        if let Body::Clock(c) = &env.body
+            && let Some(step) = &c.step
+        {
+            self.newest_clock = self.newest_clock.max(step.tick);
+        }
         self.inbox.accept(self.me, env);
         if self.stamper.epoch() == 0
             && let Some(e) = self.guard.epoch()
@@ -496,6 +517,9 @@ impl AgentNode {
             return Ok(false);
         }
         self.failsafe = None;
+        // A coordinator resumed from its log asks again for the ticks its log lacks,
+        // from the first of them.
+        self.newest_clock = 0;
         tracing::info!(
             uav = self.me,
             sim_s = self.sim_s,
@@ -710,7 +734,10 @@ impl AgentNode {
         let covered = self.fly(wire, &step, t0)?;
         self.sim_s = t0 + step.step_s;
         self.close_tick(wire, step.tick, covered)?;
-        self.last_tick = kept;
+        if self.closed.len() >= CLOSED_KEPT {
+            self.closed.pop_front();
+        }
+        self.closed.push_back((step.tick, kept));
         Ok(())
     }
 
@@ -1021,6 +1048,37 @@ max_sim_s = 60.0
         assert!(node.answer_repeats(&mut again).unwrap());
         assert_eq!(again, closed, "the same messages, sent again");
         assert_eq!(node.published(), before + 1, "and counted as published");
+    }
+
+    #[test]
+    fn a_coordinator_resumed_from_a_lagging_log_gets_every_tick_it_lacks_again() {
+        let (mut node, mut c, out) = flying(5);
+        let closing = |tick: u64| -> Vec<Envelope> {
+            out.iter()
+                .filter(|e| match &e.body {
+                    Body::Telemetry(t) => t.step.as_ref().is_some_and(|s| s.tick == tick),
+                    _ => false,
+                })
+                .cloned()
+                .collect()
+        };
+        let mut held = Vec::new();
+        assert!(node.coordinator_lost(&mut held).unwrap());
+        assert!(node.coordinator_back(&mut held).unwrap());
+        // The resumed coordinator's log ends after tick 2: it releases 3, 4 and 5
+        // again, and each is answered with what closed it then.
+        for tick in 3..=5 {
+            c.clock(&mut node, tick, vec![0]);
+            let mut again = Vec::new();
+            assert!(node.answer_repeats(&mut again).unwrap(), "tick {tick}");
+            assert_eq!(again, closing(tick), "tick {tick}: the same messages");
+            assert!(node.next_step().is_none(), "nothing new to fly yet");
+        }
+        c.clock(&mut node, 6, vec![0]);
+        assert_eq!(node.next_step().map(|(_, s)| s.tick), Some(6));
+        let mut flown = Vec::new();
+        node.fly_tick(&mut flown).unwrap();
+        assert!(flown.iter().any(|e| matches!(&e.body, Body::Telemetry(t) if t.step.as_ref().is_some_and(|s| s.tick == 6))));
     }
 
     #[test]
