@@ -223,6 +223,11 @@ pub struct CoordinatorArgs {
     /// it in Foxglove with "Open connection", `ws://127.0.0.1:8765`).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = protocol::log::DEFAULT_LIVE_ADDR)]
     pub live: Option<std::net::SocketAddr>,
+    /// A killed coordinator's log (read to its last complete chunk): rebuild its
+    /// mission from it and fly on under the same epoch, so agents holding since it
+    /// was lost resume. Same scenario and fleet; `--log` must name another file.
+    #[arg(long, value_name = "LOG")]
+    pub resume: Option<PathBuf>,
 }
 
 /// `agrifleet agent`.

@@ -212,6 +212,15 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
     cfg.rejoin_grace = rejoin_grace;
     cfg.transport_name = transport_name(kind).into();
     cfg.access_denials = Some(crate::acl::denials());
+    if let Some(path) = &args.resume {
+        if args.log.as_deref() == Some(path.as_path()) {
+            bail!(
+                "--log {} is the log to resume from: give the resumed coordinator a log of its own",
+                path.display()
+            );
+        }
+        cfg.resume = Some(Arc::new(read_resume(path, &fleet)?));
+    }
     // Kept alive to the end of the mission: dropping it stops the server.
     let live = match args.live {
         Some(addr) => {
@@ -259,6 +268,47 @@ pub fn coordinator(args: &CoordinatorArgs) -> Result<ExitCode> {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
+    })
+}
+
+/// The wire messages of a coordinator's log, read to its last complete chunk (a
+/// killed coordinator's log ends in a torn one), and the epoch it names.
+fn read_resume(path: &Path, fleet: &FleetId) -> Result<coordinator::run::Resume> {
+    let reader = crate::inspect::open_log(path)?;
+    let metadata = reader.metadata();
+    let epoch = metadata
+        .get(protocol::log::EPOCH_KEY)
+        .and_then(|e| u64::from_str_radix(e.trim_start_matches("0x"), 16).ok())
+        .ok_or_else(|| {
+            anyhow!(
+                "{} names no mission epoch: it is not a coordinator's log",
+                path.display()
+            )
+        })?;
+    if metadata.get("fleet").map(String::as_str) != Some(fleet.as_str()) {
+        bail!(
+            "{} is a log of fleet {:?}, not of {fleet}",
+            path.display(),
+            metadata.get("fleet")
+        );
+    }
+    let mut messages = Vec::new();
+    for m in reader
+        .raw_messages()
+        .with_context(|| format!("{} is not an MCAP file", path.display()))?
+    {
+        let Ok(m) = m else {
+            tracing::warn!(log = %path.display(), "the log ends in a torn chunk; resuming from the chunks before it");
+            break;
+        };
+        if m.message_encoding == protocol::log::WIRE_MESSAGE_ENCODING {
+            messages.push((m.topic, m.data));
+        }
+    }
+    Ok(coordinator::run::Resume {
+        origin: path.display().to_string(),
+        epoch,
+        messages,
     })
 }
 

@@ -7,7 +7,7 @@ pub use crate::mission::{
     CLEANUP_AFTER_DONE_S, EGA_FLEET_PLANNER, EGA_REMAINDER_PLANNER, GLOBAL_REPLAN_INTERVAL_S,
     MissionReport, Progress, RemainderCall, STUCK_UNSAFE_S, UavReport,
 };
-use crate::mission::{Host, Input, Mission, MissionError, Outputs, RunFigures};
+use crate::mission::{Host, Input, Mission, MissionError, Outputs, RunFigures, Stage};
 use protocol::auth::FleetKey;
 use protocol::guard::{Bounds, DropReason, Drops, EpochRule, Guard};
 use protocol::log::{Recorder, RecorderHandle, RecorderOptions};
@@ -63,6 +63,9 @@ pub struct CoordinatorRunConfig {
     /// its process (the zenoh router's access control denials), added to the report's
     /// drops as [`DropReason::AccessDenied`]. Default none.
     pub access_denials: Option<Arc<AtomicU64>>,
+    /// The killed coordinator's log to rebuild the mission from and fly on. Default
+    /// none: a new mission.
+    pub resume: Option<Arc<Resume>>,
 }
 
 /// A progress callback: the mission's figures after each tick. Called on the
@@ -97,6 +100,7 @@ impl CoordinatorRunConfig {
             epoch: None,
             key: None,
             access_denials: None,
+            resume: None,
         }
     }
 }
@@ -114,9 +118,93 @@ pub fn default_step_s(scenario: &scenarios::Scenario) -> f64 {
     (scenario.field().cell_size_m / v / 4.0).clamp(0.25, 5.0)
 }
 
+/// A coordinator's log to resume its mission from (`coordinator --resume LOG`): the
+/// mission is rebuilt from it ([`crate::mission::rebuild`]) and flies on under the
+/// same epoch, so the agents holding since their coordinator was lost take the
+/// resumed one's messages.
+pub struct Resume {
+    /// The log's name, for messages.
+    pub origin: String,
+    /// The epoch its metadata names.
+    pub epoch: u64,
+    /// Every wire message it holds, in log order: topic and bytes as recorded.
+    pub messages: Vec<(String, Vec<u8>)>,
+}
+
+impl std::fmt::Debug for Resume {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "Resume({}, epoch {:#x}, {} messages)",
+            self.origin,
+            self.epoch,
+            self.messages.len()
+        )
+    }
+}
+
+/// How far past the logged coordinator's last sequence number a resumed one starts:
+/// beyond what the killed process can have sent after its log's last complete chunk,
+/// within what receivers take as a jump ([`protocol::guard::SEQ_MAX_JUMP`]).
+pub const RESUME_SEQ_GAP: u64 = 1 << 24;
+
+/// The mission of `r` rebuilt, and the resumed coordinator's first sequence number.
+/// `guard` (the coordinator's) learns the agents' sequence numbers the log holds, so
+/// what it took before is not taken twice.
+fn resume(
+    r: &Resume,
+    cfg: &CoordinatorRunConfig,
+    guard: &mut Guard,
+) -> Result<(Mission, u64), RunError> {
+    let field = cfg.scenario.field();
+    let bounds = Bounds {
+        width: field.width_cells,
+        height: field.height_cells,
+        cell_size_m: field.cell_size_m,
+        uavs: cfg.scenario.fleet().count as u32,
+    };
+    let mut reader = Guard::new(
+        &cfg.fleet,
+        "resume",
+        Some(bounds),
+        cfg.key.clone(),
+        EpochRule::Own(r.epoch),
+    );
+    let mut logged = Vec::new();
+    let mut top: Option<u64> = None;
+    for (topic, bytes) in &r.messages {
+        let _ = guard.check(topic, bytes);
+        if let Ok(Some(env)) = reader.check(topic, bytes) {
+            if env.header.sender == sender::COORDINATOR {
+                top = Some(top.map_or(env.header.seq, |t| t.max(env.header.seq)));
+            }
+            logged.push(env);
+        }
+    }
+    let rebuilt = crate::mission::rebuild::rebuild(cfg.scenario.clone(), &logged)?;
+    if let Some(d) = rebuilt.divergence {
+        return Err(RunError::Resume(format!(
+            "{} does not reproduce its mission: {d}",
+            r.origin
+        )));
+    }
+    tracing::info!(
+        log = %r.origin,
+        ticks = rebuilt.ticks,
+        outputs = rebuilt.outputs_compared,
+        stage = ?rebuilt.mission.stage(),
+        "mission rebuilt from the log; resuming"
+    );
+    let next = top.map_or(0, |t| t.saturating_add(RESUME_SEQ_GAP));
+    Ok((rebuilt.mission, next))
+}
+
 /// What stops a coordinator.
 #[derive(Debug, Error)]
 pub enum RunError {
+    /// The log to resume from cannot be resumed.
+    #[error("resume: {0}")]
+    Resume(String),
     /// The bus or the log failed.
     #[error("transport: {0}")]
     Transport(#[from] protocol::Error),
@@ -148,8 +236,10 @@ pub fn run(
 ) -> Result<MissionReport, RunError> {
     let scenario = &cfg.scenario;
     let fleet = &cfg.fleet;
-    let mut mission = Mission::new(scenario.clone(), cfg.step_s, cfg.time_factor)?;
-    let epoch = cfg.epoch.unwrap_or_else(draw_epoch);
+    let epoch = match &cfg.resume {
+        Some(r) => r.epoch,
+        None => cfg.epoch.unwrap_or_else(draw_epoch),
+    };
     tracing::info!(epoch = format!("{epoch:#x}"), "mission epoch");
     let recorder: Option<RecorderHandle> = match &cfg.log {
         Some(path) => {
@@ -166,28 +256,44 @@ pub fn run(
         None => None,
     };
     let mut bus = Bus::open(transport, cfg, epoch)?;
-    let mut out = bus.outbox(epoch, cfg.key.clone())?;
+    let (mut mission, next_seq) = match &cfg.resume {
+        Some(r) => resume(r, cfg, &mut bus.guard)?,
+        None => (
+            Mission::new(scenario.clone(), cfg.step_s, cfg.time_factor)?,
+            0,
+        ),
+    };
+    let mut out = bus.outbox(epoch, next_seq, cfg.key.clone())?;
     let _token = bus
         .transport
         .declare_token(&topic::liveliness(fleet, sender::COORDINATOR)?)?;
-    out.send(
-        0.0,
-        MissionStatus {
-            phase: MissionPhase::Planning,
-            summary: None,
-        },
-    )?;
-    bus.wait_for_hellos(&mut mission, &mut out, cfg, stop)?;
-    let wall_start = Instant::now();
     let host = Process {
         started: Instant::now(),
     };
-    mission.start(&mut Sink(&mut out), &host)?;
+    if mission.stage() == Stage::Joining {
+        out.send(
+            0.0,
+            MissionStatus {
+                phase: MissionPhase::Planning,
+                summary: None,
+            },
+        )?;
+        bus.wait_for_hellos(&mut mission, &mut out, cfg, stop)?;
+        mission.start(&mut Sink(&mut out), &host)?;
+    }
+    let wall_start = Instant::now();
+    if mission.stage() == Stage::InTick {
+        // Resumed from a log that ends inside a tick: its clock again, so the agents
+        // send what closed it.
+        mission.repeat_for_stragglers(&mut Sink(&mut out))?;
+        bus.fly_tick(&mut mission, &mut out, cfg, stop)?;
+        mission.end_tick(&mut Sink(&mut out), &host)?;
+    }
     let mut last_progress_log = Instant::now();
     // Wall time of the first tick: tick k is released no earlier than its
     // simulated start / time factor after it.
-    let mut pace: Option<Instant> = None;
-    loop {
+    let mut pace: Option<(Instant, f64)> = None;
+    while !mission.is_over() {
         if stop.load(Ordering::Relaxed) {
             return Err(RunError::Stopped);
         }
@@ -374,10 +480,12 @@ impl Bus {
         })
     }
 
-    fn outbox(&self, epoch: u64, key: Option<FleetKey>) -> Result<Outbox, RunError> {
+    fn outbox(&self, epoch: u64, next_seq: u64, key: Option<FleetKey>) -> Result<Outbox, RunError> {
         Ok(Outbox::new(
             self.transport.clone(),
-            protocol::msg::Stamper::new(&self.fleet, sender::COORDINATOR)?.with_epoch(epoch),
+            protocol::msg::Stamper::new(&self.fleet, sender::COORDINATOR)?
+                .with_epoch(epoch)
+                .with_next_seq(next_seq),
         )
         .with_key(key))
     }
@@ -605,21 +713,22 @@ impl Bus {
 }
 
 /// Sleeps until simulated time `t0` is due at `factor` x wall time since the first
-/// tick (`pace`): the clock, and so the fleet, does not run ahead of the time factor.
-/// Outcomes do not depend on it, only the wall duration does. Agents fly a tick as
-/// soon as it is released, so all of them fly it together and wait for the next one
-/// where they apply each other's reports as they come.
+/// tick this process released (`pace`: its wall time and simulated start; a resumed
+/// mission's first is not at 0): the clock, and so the fleet, does not run ahead of
+/// the time factor. Outcomes do not depend on it, only the wall duration does.
+/// Agents fly a tick as soon as it is released, so all of them fly it together and
+/// wait for the next one where they apply each other's reports as they come.
 fn pace_to(
-    pace: &mut Option<Instant>,
+    pace: &mut Option<(Instant, f64)>,
     t0: f64,
     factor: f64,
     stop: &AtomicBool,
 ) -> Result<(), RunError> {
-    let anchor = *pace.get_or_insert_with(Instant::now);
+    let (anchor, first) = *pace.get_or_insert_with(|| (Instant::now(), t0));
     if !(factor.is_finite() && factor > 0.0) {
         return Ok(());
     }
-    let due = anchor + Duration::from_secs_f64(t0 / factor);
+    let due = anchor + Duration::from_secs_f64(((t0 - first) / factor).max(0.0));
     loop {
         if stop.load(Ordering::Relaxed) {
             return Err(RunError::Stopped);

@@ -9,6 +9,10 @@
 //! The coordinator or an agent frozen past the lease and continued before the
 //! failsafe: the fleet waits for it, repeats what it missed, and flies the very
 //! mission it would have flown without the fault (the report equals the harness's).
+//!
+//! The coordinator killed and started again with `--resume` its log: it rebuilds the
+//! mission from the log, the holding agents send again what the log lacks, and the
+//! fleet flies the very mission it would have flown without the fault.
 
 use agrifleet_tests::{
     OrchardFleet, assert_same_mission_as_harness, free_port, read_report, reports_not_applied, run,
@@ -271,4 +275,84 @@ fn a_frozen_coordinator_continued_in_time_finishes_the_same_mission() {
 #[test]
 fn a_frozen_agent_continued_in_time_finishes_the_same_mission() {
     frozen_and_continued(Some(1), "agent-frozen-cont");
+}
+
+/// Kills the coordinator `after` flying began, starts a new one with `--resume` its
+/// log on the same endpoint, and checks the fleet flies the undisturbed mission.
+fn killed_and_resumed(after: Duration, name: &str) {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch(name);
+    let fleet = format!("{name}-{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let f = OrchardFleet {
+        dir: dir.path(),
+        fleet: &fleet,
+        endpoint: &endpoint,
+    };
+    let time_factor = TIME_FACTOR.to_string();
+    let mut first = f.coordinator(&["--time-factor", &time_factor, "--log", "fleet.mcap"]);
+    // Long enough to restart the coordinator by hand.
+    let mut agents: Vec<Child> = (0..UAVS)
+        .map(|id| f.agent(id, &format!("uav-{id}"), &["--failsafe-s", "30"]))
+        .collect();
+    f.wait_joined(&mut first, UAVS as usize);
+    std::thread::sleep(after);
+    signal(&first, "-KILL");
+    let _ = first.wait();
+    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    let first_log = read("coordinator.log");
+    std::fs::write(dir.path().join("first-coordinator.log"), &first_log).expect("kept");
+    assert!(
+        !first_log.contains("mission over"),
+        "the kill came after the end:\n{first_log}"
+    );
+    let mut resumed = f.coordinator(&[
+        "--time-factor",
+        &time_factor,
+        "--resume",
+        "fleet.mcap",
+        "--log",
+        "resumed.mcap",
+        "--report",
+        "report.json",
+    ]);
+    let status = wait_status(&mut resumed, Duration::from_secs(300));
+    let coord_log = read("coordinator.log");
+    let status =
+        status.unwrap_or_else(|| panic!("the resumed coordinator did not finish:\n{coord_log}"));
+    for (i, a) in agents.iter_mut().enumerate() {
+        let s = wait_status(a, Duration::from_secs(30));
+        assert!(
+            s.is_some_and(|s| s.success()),
+            "uav-{i}: {s:?}\n{}",
+            read(&format!("uav-{i}.log"))
+        );
+    }
+    assert!(status.success(), "{coord_log}");
+    assert!(
+        coord_log.contains("mission rebuilt from the log; resuming"),
+        "{coord_log}"
+    );
+    for i in 0..UAVS {
+        let said = read(&format!("uav-{i}.log"));
+        assert!(
+            said.contains("coordinator back: resuming"),
+            "uav-{i}:\n{said}"
+        );
+    }
+    let report = read_report(&dir.path().join("report.json"));
+    assert_eq!(report.outcome, "completed", "{:?}", report.failure);
+    assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
+    assert_eq!(report.collisions, 0);
+    let scenario = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .load()
+        .expect("loads");
+    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+}
+
+#[test]
+fn a_killed_coordinator_resumed_from_its_log_finishes_the_same_mission() {
+    killed_and_resumed(Duration::from_millis(500), "coord-resume-early");
+    killed_and_resumed(Duration::from_secs(4), "coord-resume-late");
 }

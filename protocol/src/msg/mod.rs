@@ -992,6 +992,13 @@ impl Stamper {
         })
     }
 
+    /// Continues at sequence number `seq` (a process resumed after one that sent
+    /// up to some number below it).
+    pub fn with_next_seq(mut self, seq: u64) -> Self {
+        self.next_seq = seq;
+        self
+    }
+
     /// The same stamper, stamping `epoch` ([`Header::epoch`]).
     pub fn with_epoch(mut self, epoch: u64) -> Self {
         self.epoch = epoch;
