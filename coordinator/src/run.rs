@@ -14,7 +14,7 @@ use protocol::log::{Recorder, RecorderHandle, RecorderOptions};
 use protocol::msg::{Body, Envelope, MissionPhase, MissionStatus, ScenarioText, UavId, Welcome};
 use protocol::topic::{self, FleetId, sender};
 use protocol::transport::{LivelinessEvent, LivelinessWatch, Outbox, Subscription, Transport};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -281,6 +281,9 @@ pub fn run(
         bus.wait_for_hellos(&mut mission, &mut out, cfg, stop)?;
         mission.start(&mut Sink(&mut out), &host)?;
     }
+    if cfg.resume.is_some() && mission.stage() != Stage::Joining {
+        bus.wait_reconnected(&mission, cfg.rejoin_grace)?;
+    }
     let wall_start = Instant::now();
     if mission.stage() == Stage::InTick {
         // Resumed from a log that ends inside a tick: its clock again, so the agents
@@ -420,10 +423,15 @@ struct Bus {
     /// Agents whose liveliness vanished and since when, not yet handed to the mission
     /// as lost: they may come back within the rejoin grace.
     missing: BTreeMap<UavId, Instant>,
+    /// How often what a waiting tick needs is sent again.
+    repeat_period: Duration,
 }
 
 /// While a tick waits for stragglers, the coordinator repeats what they need this often.
 const REPEAT_PERIOD: Duration = Duration::from_secs(1);
+
+/// The same for a resumed coordinator's first tick ([`Bus::wait_reconnected`]).
+const RESUMED_REPEAT_PERIOD: Duration = Duration::from_millis(100);
 
 impl Bus {
     /// Subscribes to hellos, telemetry and obstacle reports and watches liveliness;
@@ -477,6 +485,7 @@ impl Bus {
             guard,
             watch,
             missing: BTreeMap::new(),
+            repeat_period: REPEAT_PERIOD,
         })
     }
 
@@ -537,6 +546,45 @@ impl Bus {
             .into_iter()
             .filter_map(|(u, alive)| (!alive).then_some(u))
             .collect())
+    }
+
+    /// A resumed coordinator never saw the agents' tokens vanish: waits until every
+    /// agent the mission flies with has its token back, at most `grace`. One not back
+    /// by then (its failsafe took it home meanwhile, say) counts as vanished now, and
+    /// is lost if the rejoin grace passes again without it. Until the first tick has
+    /// closed, what the tick needs is repeated every [`RESUMED_REPEAT_PERIOD`]: a
+    /// token is back before the agent's subscriptions are, so the first clock may
+    /// reach no one.
+    fn wait_reconnected(&mut self, mission: &Mission, grace: Duration) -> Result<(), RunError> {
+        let want: BTreeSet<UavId> = mission
+            .expected()
+            .iter()
+            .copied()
+            .filter(|&u| mission.is_alive(u))
+            .collect();
+        let mut back = BTreeSet::new();
+        let since = Instant::now();
+        while !want.is_subset(&back) && since.elapsed() < grace {
+            for (u, alive) in self.liveliness()? {
+                if alive {
+                    back.insert(u);
+                } else {
+                    back.remove(&u);
+                }
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        for &u in want.difference(&back) {
+            tracing::warn!(uav = u, "agent not back with the resumed coordinator");
+            self.missing.insert(u, Instant::now());
+        }
+        tracing::info!(
+            back = back.len(),
+            waited_s = since.elapsed().as_secs_f64(),
+            "agents connected to the resumed coordinator"
+        );
+        self.repeat_period = RESUMED_REPEAT_PERIOD;
+        Ok(())
     }
 
     /// Liveliness changes of UAVs since the last call: (uav, alive now).
@@ -666,7 +714,7 @@ impl Bus {
                 return Err(RunError::Stopped);
             }
             self.follow_liveliness(mission, out, cfg.rejoin_grace)?;
-            if repeated.elapsed() >= REPEAT_PERIOD {
+            if repeated.elapsed() >= self.repeat_period {
                 repeated = Instant::now();
                 tracing::debug!(stragglers = ?mission.stragglers(), "repeating the tick for stragglers");
                 mission.repeat_for_stragglers(&mut Sink(out))?;
@@ -679,6 +727,7 @@ impl Bus {
                 mission.handle(input);
             }
         }
+        self.repeat_period = REPEAT_PERIOD;
         Ok(())
     }
 
