@@ -282,7 +282,7 @@ pub fn run(
         mission.start(&mut Sink(&mut out), &host)?;
     }
     if cfg.resume.is_some() && mission.stage() != Stage::Joining {
-        bus.wait_reconnected(&mission, cfg.rejoin_grace)?;
+        bus.wait_reconnected(&mission, cfg.wait_timeout)?;
     }
     let wall_start = Instant::now();
     if mission.stage() == Stage::InTick {
@@ -549,9 +549,11 @@ impl Bus {
     }
 
     /// A resumed coordinator never saw the agents' tokens vanish: waits until every
-    /// agent the mission flies with has its token back, at most `grace`. One not back
-    /// by then (its failsafe took it home meanwhile, say) counts as vanished now, and
-    /// is lost if the rejoin grace passes again without it. Until the first tick has
+    /// agent the mission flies with has its token back, at most `grace` (the wait
+    /// timeout: an agent sees its coordinator lost only after the lease where no
+    /// link closes, as over QUIC, and reconnects after that). One not back by then
+    /// (its failsafe took it home meanwhile, say) counts as vanished now, and is lost
+    /// if the rejoin grace passes again without it. Until the first tick has
     /// closed, what the tick needs is repeated every [`RESUMED_REPEAT_PERIOD`]: a
     /// token is back before the agent's subscriptions are, so the first clock may
     /// reach no one.

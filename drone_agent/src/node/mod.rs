@@ -335,9 +335,31 @@ impl AgentNode {
             .collect();
         let mut sent = false;
         for k in old {
-            self.inbox.clocks.remove(&k);
+            let Some((_, step)) = self.inbox.clocks.remove(&k) else {
+                continue;
+            };
             if k < self.newest_clock {
                 continue;
+            }
+            // The tick is still open for a straggler, which may wait for this agent's
+            // report its barrier names (lost with a link or a killed router): that
+            // report again first, if kept. Peers that have it drop it as repeated.
+            let named = step
+                .barrier
+                .reports
+                .iter()
+                .find(|(u, _)| *u == self.me)
+                .map(|(_, seq)| *seq);
+            let report = named.and_then(|seq| {
+                self.closed
+                    .iter()
+                    .flat_map(|(_, m)| m)
+                    .find(|e| e.header.seq == seq && matches!(e.body, Body::ObstacleReport(_)))
+            });
+            if let Some(env) = report.cloned() {
+                wire.publish(&env)?;
+                self.resent += 1;
+                sent = true;
             }
             let Some((_, messages)) = self.closed.iter().find(|(t, _)| *t == k) else {
                 continue;
