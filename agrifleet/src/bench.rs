@@ -434,6 +434,7 @@ fn plan(args: &PlanBenchArgs) -> Result<ExitCode> {
     let pb = coordinator::bench::plan_bench(&now);
     let ega = coordinator::ega::EgaParams::default();
     let mut rows = Vec::new();
+    let mut comparisons = Vec::new();
     for seed in 0..args.seeds {
         eprintln!("comparison, seed {seed}...");
         for c in [
@@ -443,6 +444,7 @@ fn plan(args: &PlanBenchArgs) -> Result<ExitCode> {
         .into_iter()
         .flatten()
         {
+            comparisons.push(c.clone());
             rows.push(ComparisonRow {
                 problem: c.problem,
                 seed: c.seed,
@@ -474,25 +476,7 @@ fn plan(args: &PlanBenchArgs) -> Result<ExitCode> {
         t.push_str(
             "\nEGA against the best random walk of its initial population, a plain GA and the boustrophedon order flown (same seed; lengths in m, fitness Q in brackets, higher is better: the EGA maximises Q; reference: coverage, the boustrophedon order as the GA costs it before turn repair; S->D, the any-angle path)\n\n",
         );
-        t.push_str(
-            "| problem | seed | EGA m (Q) | best random walk m (Q) | plain GA m (Q) | boustrophedon flown m | reference m |\n|---|---|---|---|---|---|---|\n",
-        );
-        for c in &rows {
-            let _ = writeln!(
-                t,
-                "| {} | {} | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} ({:.4}) | {} | {:.1} |",
-                c.problem,
-                c.seed,
-                c.ega_m,
-                c.ega_fitness,
-                c.random_walk_m,
-                c.random_walk_fitness,
-                c.plain_ga_m,
-                c.plain_ga_fitness,
-                coordinator::bench::flown_text(c.boustrophedon_flown_m),
-                c.reference_m
-            );
-        }
+        t.push_str(&coordinator::bench::comparisons_markdown(&comparisons));
     }
     let mut json = serde_json::to_value(&pb)?;
     if let Value::Object(m) = &mut json {

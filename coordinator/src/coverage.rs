@@ -738,15 +738,7 @@ pub fn plan_coverage(
     warm_start: Option<CoverageChromosome>,
     on_generation: impl FnMut(&GenerationStats),
 ) -> Option<CoveragePlan> {
-    if setup.region.is_empty() {
-        return None;
-    }
-    let plan = decompose(
-        setup.gp,
-        setup.region,
-        params.swath_width_m,
-        &params.candidate_angles,
-    );
+    let plan = region_swaths(&setup, params)?;
     plan_coverage_with_swaths(
         setup,
         params,
@@ -840,20 +832,25 @@ impl CoverageProblem<'_> {
 /// [`CoverageProblem::boustrophedon`] order, through [`CoverageProblem::flown`]. No
 /// GA runs. `None` when the region is empty or has no swath.
 pub fn plan_boustrophedon(setup: CoverageSetup<'_>, params: &CoverageParams) -> Option<FlownOrder> {
-    if setup.region.is_empty() {
-        return None;
-    }
-    let plan = decompose(
-        setup.gp,
-        setup.region,
-        params.swath_width_m,
-        &params.candidate_angles,
-    );
+    let plan = region_swaths(&setup, params)?;
     if plan.swaths.is_empty() {
         return None;
     }
     let problem = CoverageProblem::new(setup, params, &plan);
     Some(problem.flown(&problem.boustrophedon()))
+}
+
+/// The swaths [`plan_coverage`] cuts in `setup`'s region; `None` for an empty region.
+fn region_swaths(setup: &CoverageSetup<'_>, params: &CoverageParams) -> Option<SwathPlan> {
+    if setup.region.is_empty() {
+        return None;
+    }
+    Some(decompose(
+        setup.gp,
+        setup.region,
+        params.swath_width_m,
+        &params.candidate_angles,
+    ))
 }
 
 /// Region cells whose centre is within `swath_width_m / 2` of the polyline, row-major.

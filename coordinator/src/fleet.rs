@@ -15,6 +15,7 @@ use crate::partition::{Partition, PartitionParams, partition};
 use crate::point_to_point::{
     PointToPointParams, PointToPointSetup, Waypoints, plan_point_to_point,
 };
+use crate::region::RegionMask;
 use crate::swath::Swath;
 use crate::turn::TurnLimit;
 use field_model::energy::EnergyModel;
@@ -89,6 +90,25 @@ impl FleetPlanInput {
             seed,
             uncertainty: None,
             threads: 2,
+        }
+    }
+
+    /// The coverage problem of one UAV of this input: `region` of G' `gp`, from
+    /// `start`, with this input's energy model, turn limit, fitness and uncertainty.
+    pub fn coverage_setup<'a>(
+        &'a self,
+        gp: &'a Grid,
+        region: &'a RegionMask,
+        start: Point,
+    ) -> CoverageSetup<'a> {
+        CoverageSetup {
+            gp,
+            region,
+            start,
+            energy: &self.energy,
+            turn: self.turn_limit(),
+            fitness: &self.fitness,
+            uncertainty: self.uncertainty.as_deref(),
         }
     }
 
@@ -281,20 +301,11 @@ fn plan_coverage_fleet(
     progress: Option<&(dyn Fn(Progress) + Sync)>,
 ) -> Result<FleetPlan, PlanError> {
     let part = partition(gp, starts, &input.partition)?;
-    let turn = input.turn_limit();
     let max_gen = input.ega.max_generations;
     let plans: Vec<Option<UavPlan>> =
         crate::partition::parallel_map(starts.len(), input.threads, |uav| {
             let region = part.region_mask(uav);
-            let setup = CoverageSetup {
-                gp,
-                region: &region,
-                start: input.starts[uav],
-                energy: &input.energy,
-                turn,
-                fitness: &input.fitness,
-                uncertainty: input.uncertainty.as_deref(),
-            };
+            let setup = input.coverage_setup(gp, &region, input.starts[uav]);
             let cb = |s: &GenerationStats| {
                 if let Some(p) = progress {
                     p(Progress {

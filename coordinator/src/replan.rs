@@ -1,7 +1,7 @@
 //! Replanning on change: which routes a field change affects, and a re-plan of only
 //! the uncovered remainder of a region, warm-started from the previous chromosome.
 
-use crate::coverage::{CoverageSetup, covered_cells, plan_coverage_with_swaths, warm_start_order};
+use crate::coverage::{covered_cells, plan_coverage_with_swaths, warm_start_order};
 use crate::error::PlanError;
 use crate::fleet::{FleetPlan, FleetPlanInput, PlanChromosome, UavPlan, uav_seed};
 use crate::region::RegionMask;
@@ -120,15 +120,7 @@ pub fn replan_remainder_on(
         PlanChromosome::Coverage(c) => Some(warm_start_order(&p.swaths, c, &plan.swaths)),
         PlanChromosome::Waypoints(_) => None,
     });
-    let setup = CoverageSetup {
-        gp,
-        region: &region,
-        start: position,
-        energy: &input.energy,
-        turn: input.turn_limit(),
-        fitness: &input.fitness,
-        uncertainty: input.uncertainty.as_deref(),
-    };
+    let setup = input.coverage_setup(gp, &region, position);
     let seed = uav_seed(input.seed, uav) ^ 0x5245_504c_414e;
     let Some(c) = plan_coverage_with_swaths(
         setup,

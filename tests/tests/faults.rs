@@ -71,6 +71,20 @@ fn start_fleet(dir: &Path, fleet: &str) -> (Child, Vec<Child>) {
     (coordinator, agents)
 }
 
+/// The report in `dir` is of a completed mission with full coverage and no collision,
+/// and it is the mission flown without the fault (the harness's).
+fn assert_completed_undisturbed(dir: &Path) {
+    let report = read_report(&dir.join("report.json"));
+    assert_eq!(report.outcome, "completed", "{:?}", report.failure);
+    assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
+    assert_eq!(report.collisions, 0);
+    let scenario = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .load()
+        .expect("loads");
+    assert_same_mission_as_harness(&dir.join("report.json"), &scenario);
+}
+
 fn signal(child: &Child, sig: &str) {
     let ok = Command::new("kill")
         .args([sig, &child.id().to_string()])
@@ -249,16 +263,7 @@ fn frozen_and_continued(agent: Option<usize>, name: &str) {
         (0..UAVS).any(|i| read(&format!("uav-{i}.log")).contains("coordinator back: resuming")),
         "some agent held and resumed"
     );
-    let report = read_report(&dir.path().join("report.json"));
-    assert_eq!(report.outcome, "completed", "{:?}", report.failure);
-    assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
-    assert_eq!(report.collisions, 0);
-    // The same mission as without the fault.
-    let scenario = scenarios::find_shipped("02_small_orchard")
-        .expect("shipped")
-        .load()
-        .expect("loads");
-    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+    assert_completed_undisturbed(dir.path());
     let (named, missing) = reports_not_applied(dir.path(), "fleet.mcap");
     assert!(named > 0, "the orchard's reports reach the barriers");
     assert!(
@@ -340,15 +345,7 @@ fn killed_and_resumed(after: Duration, name: &str) {
             "uav-{i}:\n{said}"
         );
     }
-    let report = read_report(&dir.path().join("report.json"));
-    assert_eq!(report.outcome, "completed", "{:?}", report.failure);
-    assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
-    assert_eq!(report.collisions, 0);
-    let scenario = scenarios::find_shipped("02_small_orchard")
-        .expect("shipped")
-        .load()
-        .expect("loads");
-    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+    assert_completed_undisturbed(dir.path());
 }
 
 #[test]

@@ -515,6 +515,44 @@ fn unsealed_and_wrongly_sealed_messages_never_reach_a_keyed_fleet_on_iceoryx2() 
     }
 }
 
+/// The live coordinator of the replay tests: as fast as the fleet flies, with a
+/// report, waiting long enough for agents started after a replay.
+fn live_coordinator(f: &OrchardFleet) -> Child {
+    f.coordinator(&[
+        "--time-factor",
+        "inf",
+        "--report",
+        "report.json",
+        "--wait",
+        "120",
+    ])
+}
+
+/// Waits for the live mission's end (stopping `replay`, if one still runs, then) and
+/// checks it is the undisturbed one.
+fn finish_live(
+    f: &OrchardFleet,
+    coordinator: &mut Child,
+    agents: &mut [Child],
+    replay: Option<&mut Child>,
+) {
+    let status = wait_status(coordinator, Duration::from_secs(300)).expect("the mission ends");
+    if let Some(r) = replay {
+        let _ = r.kill();
+        let _ = r.wait();
+    }
+    for a in agents.iter_mut() {
+        let _ = wait_status(a, Duration::from_secs(30));
+    }
+    assert!(
+        status.success(),
+        "the live mission failed:\n{}\n{}",
+        f.read("coordinator.log"),
+        f.read("uav-0.log")
+    );
+    assert_same_mission_as_harness(&f.dir.join("report.json"), &orchard());
+}
+
 /// A log of an earlier mission replayed onto a fleet whose coordinator still waits for
 /// its agents: the recorded hellos (sent before their agents heard that coordinator,
 /// so of no epoch, or of the earlier one) admit no UAV. Only the live agents' hellos,
@@ -523,21 +561,13 @@ fn unsealed_and_wrongly_sealed_messages_never_reach_a_keyed_fleet_on_iceoryx2() 
 fn a_log_replayed_before_the_start_admits_no_absent_uav() {
     let dir = scratch("rogue-hellos");
     let fleet_name = "rogue-hellos";
-    let scenario = orchard();
     let endpoint = after_an_earlier_mission(dir.path(), fleet_name);
     let f = OrchardFleet {
         dir: dir.path(),
         fleet: fleet_name,
         endpoint: &endpoint,
     };
-    let mut coordinator = f.coordinator(&[
-        "--time-factor",
-        "inf",
-        "--report",
-        "report.json",
-        "--wait",
-        "120",
-    ]);
+    let mut coordinator = live_coordinator(&f);
     let mut replay = f.replay("earlier.mcap", &["--fast"]);
     let read = |n: &str| f.read(n);
     let status = wait_status(&mut replay, Duration::from_secs(120)).expect("the replay ends");
@@ -554,16 +584,7 @@ fn a_log_replayed_before_the_start_admits_no_absent_uav() {
     let mut agents: Vec<Child> = (0..3)
         .map(|u| f.agent(u, &format!("uav-{u}"), &[]))
         .collect();
-    let status = wait_status(&mut coordinator, Duration::from_secs(300)).expect("the mission ends");
-    for a in &mut agents {
-        let _ = wait_status(a, Duration::from_secs(30));
-    }
-    assert!(
-        status.success(),
-        "the live mission failed:\n{}",
-        read("coordinator.log")
-    );
-    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
+    finish_live(&f, &mut coordinator, &mut agents, None);
 }
 
 /// Agents that start while a log of an earlier mission of their fleet is replayed onto
@@ -576,21 +597,13 @@ fn a_log_replayed_before_the_start_admits_no_absent_uav() {
 fn agents_started_during_a_replay_join_the_live_mission() {
     let dir = scratch("rogue-late-replay");
     let fleet_name = "rogue-late-replay";
-    let scenario = orchard();
     let endpoint = after_an_earlier_mission(dir.path(), fleet_name);
     let f = OrchardFleet {
         dir: dir.path(),
         fleet: fleet_name,
         endpoint: &endpoint,
     };
-    let mut coordinator = f.coordinator(&[
-        "--time-factor",
-        "inf",
-        "--report",
-        "report.json",
-        "--wait",
-        "120",
-    ]);
+    let mut coordinator = live_coordinator(&f);
     // At the recorded pace the replay lasts as long as the earlier flight did; the
     // agents start two seconds into it.
     let mut replay = f.replay("earlier.mcap", &[]);
@@ -621,24 +634,12 @@ fn agents_started_during_a_replay_join_the_live_mission() {
             "1000",
         ],
     ));
-    let status = wait_status(&mut coordinator, Duration::from_secs(300)).expect("the mission ends");
-    let _ = replay.kill();
-    let _ = replay.wait();
-    for a in &mut agents {
-        let _ = wait_status(a, Duration::from_secs(30));
-    }
-    assert!(
-        status.success(),
-        "the live mission failed:\n{}\n{}",
-        f.read("coordinator.log"),
-        f.read("uav-0.log")
-    );
+    finish_live(&f, &mut coordinator, &mut agents, Some(&mut replay));
     assert!(
         f.read("replay.out").contains("replaying"),
         "the replay did not run:\n{}",
         f.read("replay.log")
     );
-    assert_same_mission_as_harness(&dir.path().join("report.json"), &scenario);
     let r = report(dir.path());
     for u in 0..3 {
         assert_counted(

@@ -14,7 +14,7 @@
 //! [`plan_fleet`]: crate::fleet::plan_fleet
 //! [`EgaParams::plain`]: crate::ega::EgaParams::plain
 
-use crate::coverage::{CoverageSetup, plan_boustrophedon, plan_coverage};
+use crate::coverage::{plan_boustrophedon, plan_coverage};
 use crate::error::PlanError;
 use crate::fleet::{FleetPlanInput, MissionKind, uav_seed};
 use crate::partition::{parallel_map, partition};
@@ -88,7 +88,6 @@ pub fn compare_fleet(
     let to_cover = part.total_cells();
     let lower_bound_m = to_cover as f64 * s2 / input.coverage.swath_width_m;
     let plain = input.ega.plain();
-    let turn = input.turn_limit();
     let mut routes = Vec::new();
     for contender in Contender::ALL {
         let t0 = now();
@@ -96,15 +95,7 @@ pub fn compare_fleet(
         let per_uav: Vec<Option<(f64, usize, usize)>> =
             parallel_map(starts.len(), input.threads, |uav| {
                 let region = part.region_mask(uav);
-                let setup = CoverageSetup {
-                    gp: &gp,
-                    region: &region,
-                    start: input.starts[uav],
-                    energy: &input.energy,
-                    turn,
-                    fitness: &input.fitness,
-                    uncertainty: input.uncertainty.as_deref(),
-                };
+                let setup = input.coverage_setup(&gp, &region, input.starts[uav]);
                 let seed = uav_seed(input.seed, uav);
                 let summary = |r: &crate::route::Route, covered: usize| {
                     (r.length_m, covered, r.sharp_corners)

@@ -234,29 +234,34 @@ pub fn compare_point_to_point(seed: u64, ega: &EgaParams) -> Option<Comparison> 
 /// The EGA / random-walk / plain-GA table over `seeds`.
 pub fn comparison_table(seeds: &[u64]) -> String {
     let ega = EgaParams::default();
+    let rows: Vec<Comparison> = seeds
+        .iter()
+        .flat_map(|&s| [compare_coverage(s, &ega), compare_point_to_point(s, &ega)])
+        .flatten()
+        .collect();
+    comparisons_markdown(&rows)
+}
+
+/// `rows` as the markdown table `bench plan` prints.
+pub fn comparisons_markdown(rows: &[Comparison]) -> String {
     let mut out = String::from(
         "| problem | seed | EGA m (Q) | best random walk m (Q) | plain GA m (Q) | boustrophedon flown m | reference m |\n|---|---|---|---|---|---|---|\n",
     );
-    for &s in seeds {
-        for c in [compare_coverage(s, &ega), compare_point_to_point(s, &ega)]
-            .into_iter()
-            .flatten()
-        {
-            let _ = writeln!(
-                out,
-                "| {} | {} | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} ({:.4}) | {} | {:.1} |",
-                c.problem,
-                c.seed,
-                c.ega_m,
-                c.ega_fitness,
-                c.random_walk_m,
-                c.random_walk_fitness,
-                c.plain_m,
-                c.plain_fitness,
-                flown_text(c.boustrophedon_flown_m),
-                c.reference_m
-            );
-        }
+    for c in rows {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.1} ({:.4}) | {:.1} ({:.4}) | {:.1} ({:.4}) | {} | {:.1} |",
+            c.problem,
+            c.seed,
+            c.ega_m,
+            c.ega_fitness,
+            c.random_walk_m,
+            c.random_walk_fitness,
+            c.plain_m,
+            c.plain_fitness,
+            flown_text(c.boustrophedon_flown_m),
+            c.reference_m
+        );
     }
     out
 }

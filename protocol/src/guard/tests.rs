@@ -65,6 +65,11 @@ fn uav(u: UavId) -> Stamper {
         .with_epoch(EPOCH)
 }
 
+/// The welcome of coordinator `c` to agent `uav`'s hello of [`NONCE`].
+fn welcome(c: &mut Stamper, uav: UavId) -> Envelope {
+    c.stamp(0.0, Welcome { uav, nonce: NONCE })
+}
+
 /// The guard of agent `me` before its welcome.
 fn unwelcomed_guard(me: UavId) -> Guard {
     Guard::new(
@@ -80,14 +85,8 @@ fn unwelcomed_guard(me: UavId) -> Guard {
 /// moved on by one).
 fn agent_guard(me: UavId, c: &mut Stamper) -> Guard {
     let mut g = unwelcomed_guard(me);
-    let welcome = c.stamp(
-        0.0,
-        Welcome {
-            uav: me,
-            nonce: NONCE,
-        },
-    );
-    assert_eq!(verdict(&mut g, &welcome), Ok(Some(welcome.clone())));
+    let w = welcome(c, me);
+    assert_eq!(verdict(&mut g, &w), Ok(Some(w.clone())));
     g
 }
 
@@ -130,14 +129,8 @@ fn an_agent_takes_the_epoch_of_the_welcome_to_its_nonce_and_then_only_it() {
     assert!(g.take_pending().is_empty(), "kept until the epoch is known");
     // A replayed welcome that repeats this nonce but comes from no live coordinator
     // would need the live process's nonce, drawn at random; the live one names it.
-    let welcome = c.stamp(
-        0.0,
-        Welcome {
-            uav: 0,
-            nonce: NONCE,
-        },
-    );
-    assert_eq!(verdict(&mut g, &welcome), Ok(Some(welcome.clone())));
+    let w = welcome(&mut c, 0);
+    assert_eq!(verdict(&mut g, &w), Ok(Some(w.clone())));
     assert_eq!(g.epoch(), Some(EPOCH));
     // What was kept is checked now, in arrival order: only the live plan passes.
     let kept = g.take_pending();
@@ -175,22 +168,10 @@ fn a_welcome_to_another_nonce_or_of_no_epoch_names_no_epoch() {
     );
     assert_eq!(verdict(&mut g, &other), Ok(None));
     let mut none = Stamper::new(&fleet(), sender::COORDINATOR).expect("valid");
-    let unstamped = none.stamp(
-        0.0,
-        Welcome {
-            uav: 1,
-            nonce: NONCE,
-        },
-    );
+    let unstamped = welcome(&mut none, 1);
     assert_eq!(verdict(&mut g, &unstamped), Err(DropReason::ForeignEpoch));
     // Another UAV's welcome on this UAV's topic is a wrong sender, whatever its nonce.
-    let misplaced = c.stamp(
-        0.0,
-        Welcome {
-            uav: 2,
-            nonce: NONCE,
-        },
-    );
+    let misplaced = welcome(&mut c, 2);
     let (_, bytes) = wire(&misplaced, None);
     assert_eq!(
         g.check("agrifleet/g/welcome/uav-1", &bytes)
@@ -216,16 +197,7 @@ fn a_flood_before_the_welcome_keeps_the_newest_and_counts_the_rest() {
     let live = c.stamp(0.0, plan(0, 1));
     let (topic, bytes) = wire(&live, None);
     assert!(g.admit(&topic, &bytes).is_none(), "the newest is kept");
-    let (topic, bytes) = wire(
-        &c.stamp(
-            0.0,
-            Welcome {
-                uav: 0,
-                nonce: NONCE,
-            },
-        ),
-        None,
-    );
+    let (topic, bytes) = wire(&welcome(&mut c, 0), None);
     assert!(g.admit(&topic, &bytes).is_some());
     let kept = g.take_pending();
     assert_eq!(kept.len(), PENDING_MAX);
@@ -457,16 +429,7 @@ fn a_sealing_fleet_drops_what_its_key_did_not_seal_before_parsing_it() {
         EpochRule::FromWelcome { nonce: NONCE },
     );
     let mut c = coordinator();
-    let (topic, bytes) = wire(
-        &c.stamp(
-            0.0,
-            Welcome {
-                uav: 0,
-                nonce: NONCE,
-            },
-        ),
-        Some(&key),
-    );
+    let (topic, bytes) = wire(&welcome(&mut c, 0), Some(&key));
     assert!(matches!(g.check(&topic, &bytes), Ok(Some(_))));
     let env = c.stamp(0.0, plan(0, 1));
     for bad in [None, Some(&other)] {
