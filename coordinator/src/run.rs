@@ -148,14 +148,11 @@ impl std::fmt::Debug for Resume {
 /// within what receivers take as a jump ([`protocol::guard::SEQ_MAX_JUMP`]).
 pub const RESUME_SEQ_GAP: u64 = 1 << 24;
 
-/// The mission of `r` rebuilt, and the resumed coordinator's first sequence number.
+/// The mission of `r` rebuilt, the resumed coordinator's first sequence number, and
+/// the outputs of its last tick the log does not hold (to publish).
 /// `guard` (the coordinator's) learns the agents' sequence numbers the log holds, so
 /// what it took before is not taken twice.
-fn resume(
-    r: &Resume,
-    cfg: &CoordinatorRunConfig,
-    guard: &mut Guard,
-) -> Result<(Mission, u64), RunError> {
+fn resume(r: &Resume, cfg: &CoordinatorRunConfig, guard: &mut Guard) -> Result<Resumed, RunError> {
     let field = cfg.scenario.field();
     let bounds = Bounds {
         width: field.width_cells,
@@ -188,6 +185,14 @@ fn resume(
             r.origin
         )));
     }
+    // Agents that lose their coordinator before the start stop (nothing to fly), and
+    // ones flying cannot be told a mission the log does not hold.
+    if rebuilt.mission.stage() == Stage::Joining {
+        return Err(RunError::Resume(format!(
+            "{} ends before the mission's first tick: there is nothing to resume (start a new mission)",
+            r.origin
+        )));
+    }
     tracing::info!(
         log = %r.origin,
         ticks = rebuilt.ticks,
@@ -196,7 +201,20 @@ fn resume(
         "mission rebuilt from the log; resuming"
     );
     let next = top.map_or(0, |t| t.saturating_add(RESUME_SEQ_GAP));
-    Ok((rebuilt.mission, next))
+    Ok(Resumed {
+        mission: rebuilt.mission,
+        next_seq: next,
+        unlogged: rebuilt.unlogged,
+    })
+}
+
+/// A mission rebuilt by [`resume`].
+struct Resumed {
+    mission: Mission,
+    /// The resumed coordinator's first sequence number.
+    next_seq: u64,
+    /// Outputs of the last logged tick the log does not hold, to publish.
+    unlogged: Vec<(f64, Body)>,
 }
 
 /// What stops a coordinator.
@@ -256,12 +274,17 @@ pub fn run(
         None => None,
     };
     let mut bus = Bus::open(transport, cfg, epoch)?;
-    let (mut mission, next_seq) = match &cfg.resume {
+    let Resumed {
+        mut mission,
+        next_seq,
+        unlogged,
+    } = match &cfg.resume {
         Some(r) => resume(r, cfg, &mut bus.guard)?,
-        None => (
-            Mission::new(scenario.clone(), cfg.step_s, cfg.time_factor)?,
-            0,
-        ),
+        None => Resumed {
+            mission: Mission::new(scenario.clone(), cfg.step_s, cfg.time_factor)?,
+            next_seq: 0,
+            unlogged: Vec::new(),
+        },
     };
     let mut out = bus.outbox(epoch, next_seq, cfg.key.clone())?;
     let _token = bus
@@ -283,6 +306,9 @@ pub fn run(
     }
     if cfg.resume.is_some() && mission.stage() != Stage::Joining {
         bus.wait_reconnected(&mission, cfg.wait_timeout)?;
+        for (sim_s, body) in unlogged {
+            out.send(sim_s, body)?;
+        }
     }
     let wall_start = Instant::now();
     if mission.stage() == Stage::InTick {
@@ -307,6 +333,16 @@ pub fn run(
         out.send(t0, clock)?;
         bus.fly_tick(&mut mission, &mut out, cfg, stop)?;
         mission.end_tick(&mut Sink(&mut out), &host)?;
+        if mission.progress().tick == 1
+            && let Some(r) = &recorder
+        {
+            // From here the log can resume the mission (`--resume`): the recorder
+            // would otherwise first flush a second in, and a coordinator killed
+            // before that leaves a log that holds no tick.
+            if let Err(e) = r.flush(Duration::from_secs(2)) {
+                tracing::warn!("the log's first flush: {e}");
+            }
+        }
         if let Some(OnProgress(f)) = &cfg.on_progress {
             f(&mission.progress());
         } else if last_progress_log.elapsed() >= Duration::from_secs(5) {

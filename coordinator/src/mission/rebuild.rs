@@ -26,6 +26,10 @@ pub struct Rebuilt {
     pub outputs_compared: u64,
     /// The first output that differs from the logged one: where and how.
     pub divergence: Option<String>,
+    /// Outputs of the last tick the log closes that it does not hold (it ends inside
+    /// them): a resumed coordinator publishes them, receivers that have them ignore
+    /// them.
+    pub unlogged: Vec<(f64, Body)>,
 }
 
 /// One logged message the coordinator's guard admitted, in log order.
@@ -82,7 +86,7 @@ pub fn rebuild(scenario: scenarios::Scenario, log: &[Logged]) -> Result<Rebuilt,
     }
     let mut out = Vec::new();
     mission.start(&mut out, &Inline)?;
-    if let Err(d) = check.outputs("the start", &out, segment(0), false) {
+    if let Err(d) = check.outputs("the start", &out, segment(0), false, starts.len() == 1) {
         return Ok(check.diverged(mission, 0, d));
     }
 
@@ -132,7 +136,14 @@ pub fn rebuild(scenario: scenarios::Scenario, log: &[Logged]) -> Result<Rebuilt,
         let mut out = Vec::new();
         mission.end_tick(&mut out, &Inline)?;
         ticks += 1;
-        if let Err(d) = check.outputs(&format!("tick {k}"), &out, &seg[1..], mission.is_over()) {
+        let last = k + 1 == starts.len();
+        if let Err(d) = check.outputs(
+            &format!("tick {k}"),
+            &out,
+            &seg[1..],
+            mission.is_over(),
+            last,
+        ) {
             return Ok(check.diverged(mission, ticks, d));
         }
         if mission.is_over() {
@@ -193,6 +204,8 @@ struct Checker {
     compared: u64,
     /// Every plan sent so far: one logged again is a repeat for a straggler.
     plans: Vec<protocol::msg::Plan>,
+    /// See [`Rebuilt::unlogged`].
+    unlogged: Vec<(f64, Body)>,
 }
 
 impl Checker {
@@ -202,6 +215,7 @@ impl Checker {
             ticks,
             outputs_compared: self.compared,
             divergence: None,
+            unlogged: self.unlogged,
         }
     }
 
@@ -211,6 +225,7 @@ impl Checker {
             ticks,
             outputs_compared: self.compared,
             divergence: Some(d),
+            unlogged: Vec::new(),
         }
     }
 
@@ -224,6 +239,7 @@ impl Checker {
         made: &[(f64, Body)],
         logged: &[Logged],
         over: bool,
+        last: bool,
     ) -> Result<(), String> {
         let mut theirs = Vec::new();
         for e in logged {
@@ -269,6 +285,11 @@ impl Checker {
             if let Body::Plan(p) = mine.1 {
                 self.plans.push(p.clone());
             }
+        }
+        // The log's end: its last tick's outputs cut short.
+        if last && ours.len() > theirs.len() {
+            self.unlogged = made[theirs.len()..].to_vec();
+            return Ok(());
         }
         if ours.len() != theirs.len() {
             return Err(format!(
