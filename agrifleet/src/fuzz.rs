@@ -410,10 +410,7 @@ impl World {
         }
         w.hand_to_mission(&hellos)?;
         // The coordinator welcomes uav-0's hello: its node takes the epoch from it.
-        let welcome = Welcome {
-            uav: 0,
-            nonce: w.node.nonce(),
-        };
+        let welcome = Welcome::to(0, w.node.nonce());
         w.hand_to_node(vec![(0.0, welcome.into())])?;
         // The node hears its peers' hellos too: each sender's window opens on a
         // message of the fleet, not on the fuzz's first.
@@ -1141,8 +1138,8 @@ impl Gen {
             }
             .into(),
             MessageKind::Welcome => Welcome {
-                uav: self.uav(c, wild),
-                nonce: self.rng.random(),
+                next_seq: self.rng.random(),
+                ..Welcome::to(self.uav(c, wild), self.rng.random())
             }
             .into(),
         }

@@ -304,6 +304,7 @@ pub fn run(
         bus.wait_for_hellos(&mut mission, &mut out, cfg, stop)?;
         mission.start(&mut Sink(&mut out), &host)?;
     }
+    bus.started = true;
     if cfg.resume.is_some() && mission.stage() != Stage::Joining {
         bus.wait_reconnected(&mission, cfg.wait_timeout)?;
         for (sim_s, body) in unlogged {
@@ -461,7 +462,15 @@ struct Bus {
     missing: BTreeMap<UavId, Instant>,
     /// How often what a waiting tick needs is sent again.
     repeat_period: Duration,
+    /// The mission has started: hellos come from processes that join it under way.
+    started: bool,
+    /// The scenario, for agents started without it, and when it was last sent.
+    scenario: ScenarioText,
+    scenario_sent: Option<Instant>,
 }
+
+/// How often the scenario's text is published for agents that ask for it.
+const SCENARIO_PERIOD: Duration = Duration::from_millis(500);
 
 /// While a tick waits for stragglers, the coordinator repeats what they need this often.
 const REPEAT_PERIOD: Duration = Duration::from_secs(1);
@@ -522,6 +531,12 @@ impl Bus {
             watch,
             missing: BTreeMap::new(),
             repeat_period: REPEAT_PERIOD,
+            started: false,
+            scenario: ScenarioText {
+                origin: cfg.scenario.origin().to_string(),
+                text: cfg.scenario.text().to_string(),
+            },
+            scenario_sent: None,
         })
     }
 
@@ -541,6 +556,11 @@ impl Bus {
         let Some(env) = self.next(out, timeout)? else {
             return Ok(None);
         };
+        // A hello of no epoch is only welcomed: it may be a recorded one replayed, and
+        // a live agent says hello again at once, naming the epoch.
+        if env.header.epoch == 0 {
+            return Ok(None);
+        }
         Ok(Input::from_envelope(env))
     }
 
@@ -564,13 +584,31 @@ impl Bus {
                 nonce = format!("{:#x}", h.nonce),
                 "welcoming a hello"
             );
+            // Under way, the hello may come from a new process of a UAV flown before
+            // (restarted): it goes on past every sequence number taken from the UAV,
+            // and, started without the scenario, it needs the scenario's text.
+            let next_seq = match self.started {
+                true => self
+                    .guard
+                    .highest_seq(&sender::uav(h.uav))
+                    .map_or(0, |t| t.saturating_add(RESUME_SEQ_GAP)),
+                false => 0,
+            };
             out.send(
                 env.header.sim_time_s,
                 Welcome {
-                    uav: h.uav,
-                    nonce: h.nonce,
+                    next_seq,
+                    ..Welcome::to(h.uav, h.nonce)
                 },
             )?;
+            if self.started
+                && self
+                    .scenario_sent
+                    .is_none_or(|t| t.elapsed() >= SCENARIO_PERIOD)
+            {
+                out.send(0.0, self.scenario.clone())?;
+                self.scenario_sent = Some(Instant::now());
+            }
         }
         Ok(Some(env))
     }
@@ -667,9 +705,9 @@ impl Bus {
                 );
                 mission.repeat_for_stragglers(&mut Sink(out))?;
             } else if !mission.is_alive(u) {
-                tracing::warn!(
+                tracing::info!(
                     uav = u,
-                    "a lost agent's liveliness is back; it is not re-admitted"
+                    "a lost agent's liveliness is back; it is re-admitted once it says hello"
                 );
             }
         }
@@ -696,17 +734,13 @@ impl Bus {
         stop: &AtomicBool,
     ) -> Result<(), RunError> {
         let started = Instant::now();
-        let mut last_scenario: Option<Instant> = None;
         while !mission.all_joined() {
-            if last_scenario.is_none_or(|t| t.elapsed() >= Duration::from_millis(500)) {
-                out.send(
-                    0.0,
-                    ScenarioText {
-                        origin: cfg.scenario.origin().to_string(),
-                        text: cfg.scenario.text().to_string(),
-                    },
-                )?;
-                last_scenario = Some(Instant::now());
+            if self
+                .scenario_sent
+                .is_none_or(|t| t.elapsed() >= SCENARIO_PERIOD)
+            {
+                out.send(0.0, self.scenario.clone())?;
+                self.scenario_sent = Some(Instant::now());
             }
             if stop.load(Ordering::Relaxed) {
                 return Err(RunError::Stopped);

@@ -79,11 +79,12 @@ pub enum RunError {
     #[error("the coordinator vanished at sim time {0:.2} s")]
     CoordinatorLost(f64),
     /// The mission was under way without this UAV when the agent started (it was
-    /// restarted, or started late): an agent cannot join a mission in flight yet.
+    /// restarted, or started late), and the coordinator did not re-admit it within
+    /// the wait timeout.
     #[error(
-        "the mission is under way without uav-{0} (at tick {1}); a restarted or late agent cannot join it"
+        "the mission is under way without uav-{0} (at tick {1}) and the coordinator did not re-admit it within {2:?}"
     )]
-    Late(UavId, u64),
+    Late(UavId, u64, Duration),
     /// Asked to stop (signal).
     #[error("stopped")]
     Stopped,
@@ -168,6 +169,12 @@ const FAREWELL_LINGER: Duration = Duration::from_secs(2);
 struct Coordinator {
     watch: LivelinessWatch,
     lost_at: Option<Instant>,
+    /// Since when the agent, given up by a coordinator that flies on, asks to be
+    /// re-admitted: the failsafe runs from then too.
+    asking_since: Option<Instant>,
+    /// Since when the mission has been under way without this agent, which has
+    /// flown nothing (restarted, or started late).
+    late_since: Option<Instant>,
 }
 
 impl Coordinator {
@@ -207,9 +214,51 @@ impl Coordinator {
         }
     }
 
-    /// Whether the agent has held for `failsafe` without the coordinator.
+    /// Whether the agent has held for `failsafe` without the coordinator, or without
+    /// being re-admitted.
     fn failsafe_due(&self, failsafe: Duration) -> bool {
         self.lost_at.is_some_and(|t| t.elapsed() >= failsafe)
+            || self.asking_since.is_some_and(|t| t.elapsed() >= failsafe)
+    }
+
+    /// Follows the coordinator and whether it flies with this UAV; `true` when the
+    /// failsafe takes the UAV home. A UAV given up holds and asks to be re-admitted;
+    /// one the mission goes on without since it started waits (saying hello) up to
+    /// the wait timeout.
+    fn check(
+        &mut self,
+        node: &mut AgentNode,
+        bus: &mut Bus,
+        cfg: &AgentRunConfig,
+    ) -> Result<bool, RunError> {
+        self.follow(node, bus)?;
+        if node.take_rejoined() {
+            self.asking_since = None;
+            self.late_since = None;
+        }
+        if self.failsafe_due(cfg.failsafe) {
+            return Ok(true);
+        }
+        if node.ask_back(bus)? {
+            self.asking_since = Some(Instant::now());
+        }
+        match node.late() {
+            Some(tick) => {
+                let since = *self.late_since.get_or_insert_with(|| {
+                    tracing::warn!(
+                        uav = node.uav(),
+                        tick,
+                        "the mission is under way without this UAV; asking to be re-admitted"
+                    );
+                    Instant::now()
+                });
+                if since.elapsed() > cfg.wait_timeout {
+                    return Err(RunError::Late(node.uav(), tick, cfg.wait_timeout));
+                }
+            }
+            None => self.late_since = None,
+        }
+        Ok(false)
     }
 }
 
@@ -315,9 +364,11 @@ fn fly(
     let mut coordinator = Coordinator {
         watch,
         lost_at: None,
+        asking_since: None,
+        late_since: None,
     };
     let mut last_hello: Option<Instant> = None;
-    loop {
+    'flying: loop {
         if stop.load(Ordering::Relaxed) {
             return Err(RunError::Stopped);
         }
@@ -330,12 +381,8 @@ fn fly(
             node.hello(bus, std::process::id(), hostname())?;
             last_hello = Some(Instant::now());
         }
-        coordinator.follow(&mut node, bus)?;
-        if coordinator.failsafe_due(cfg.failsafe) || given_up(&mut node, bus)? {
+        if coordinator.check(&mut node, bus, cfg)? {
             return fly_home(&mut node, bus, &inputs, stop);
-        }
-        if let Some(tick) = node.late() {
-            return Err(RunError::Late(me, tick));
         }
         // The mission ended: send the last telemetry with the message count and stop.
         if node.ended().is_some() {
@@ -361,11 +408,14 @@ fn fly(
             if since.elapsed() > Duration::from_millis(10) {
                 tracing::trace!(uav = me, tick, "waiting for {what}");
             }
-            coordinator.follow(&mut node, bus)?;
-            if coordinator.failsafe_due(cfg.failsafe) || given_up(&mut node, bus)? {
+            if coordinator.check(&mut node, bus, cfg)? {
                 return fly_home(&mut node, bus, &inputs, stop);
             }
-            if coordinator.lost_at.is_some() {
+            if node.next_step().is_none_or(|(_, s)| s.tick != tick) {
+                // Re-admitted meanwhile: it goes on from another tick.
+                continue 'flying;
+            }
+            if coordinator.lost_at.is_some() || coordinator.asking_since.is_some() {
                 since = Instant::now();
             }
             if since.elapsed() > cfg.wait_timeout {
@@ -390,21 +440,6 @@ fn fly(
         node.fly_tick(bus)?;
         inputs.read_peers(&mut node)?;
     }
-}
-
-/// The coordinator flies on without this UAV: no point holding for it, the failsafe
-/// takes the UAV home at once.
-fn given_up(node: &mut AgentNode, bus: &mut Bus) -> Result<bool, RunError> {
-    if !node.given_up() {
-        return Ok(false);
-    }
-    tracing::warn!(
-        uav = node.uav(),
-        sim_s = node.sim_s(),
-        "the coordinator flies on without this UAV; failsafe"
-    );
-    node.coordinator_lost(bus)?;
-    Ok(true)
 }
 
 /// The failsafe's way home: holding ran out, so the agent flies back to its start on

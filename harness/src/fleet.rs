@@ -138,10 +138,7 @@ impl Harness {
         // The coordinator welcomes each hello on its UAV's own topic: the agent takes
         // the epoch from the welcome to its nonce.
         for a in &mut self.agents {
-            let welcome = Welcome {
-                uav: a.uav(),
-                nonce: a.nonce(),
-            };
+            let welcome = Welcome::to(a.uav(), a.nonce());
             let (topic, bytes) = wire(&self.coordinator.stamp(0.0, welcome))?;
             a.accept(&topic, &bytes);
         }

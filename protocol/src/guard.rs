@@ -209,6 +209,16 @@ impl Bounds {
         }
     }
 
+    fn field_map(&self, m: &crate::msg::FieldMap) -> Result<(), String> {
+        if (m.width, m.height) != (self.width, self.height) {
+            return Err(format!(
+                "a {} x {} field map for the {} x {} grid",
+                m.width, m.height, self.width, self.height
+            ));
+        }
+        Ok(())
+    }
+
     /// Checks a body against the bounds.
     pub fn check(&self, body: &Body) -> Result<(), String> {
         let fleet = self.uavs as usize;
@@ -250,14 +260,7 @@ impl Bounds {
                 self.region("cleared cells", &u.cleared)?;
                 self.list("merged reports", u.merged.len(), 1 << 16)?;
             }
-            Body::FieldMap(m) => {
-                if (m.width, m.height) != (self.width, self.height) {
-                    return Err(format!(
-                        "a {} x {} field map for the {} x {} grid",
-                        m.width, m.height, self.width, self.height
-                    ));
-                }
-            }
+            Body::FieldMap(m) => self.field_map(m)?,
             Body::Clock(c) => {
                 if let Some(s) = &c.step {
                     self.list("clock barrier agents", s.barrier.agents.len(), fleet)?;
@@ -290,7 +293,17 @@ impl Bounds {
                     self.list("summary per UAV", summary.per_uav.len(), fleet)?;
                 }
             }
-            Body::Welcome(w) => self.uav("welcome to", w.uav)?,
+            Body::Welcome(w) => {
+                self.uav("welcome to", w.uav)?;
+                if let Some(j) = &w.joining {
+                    self.point("joining position", j.position)?;
+                    self.field_map(&j.field)?;
+                    self.list("joining reports", j.reports.len(), fleet)?;
+                    j.reports
+                        .iter()
+                        .try_for_each(|&(u, _)| self.uav("joining report of", u))?;
+                }
+            }
             Body::PlanningRecord(_) | Body::ScenarioText(_) => {}
         }
         Ok(())
@@ -661,6 +674,11 @@ impl Guard {
             self.epoch = Some(h.epoch);
         }
         Ok(Some(env))
+    }
+
+    /// The highest sequence number taken from `sender`, if any.
+    pub fn highest_seq(&self, sender: &str) -> Option<u64> {
+        self.windows.get(sender).map(|w| w.top)
     }
 
     /// Forgets a sender's sequence numbers (a restarted process starts again at 0).

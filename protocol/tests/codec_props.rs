@@ -408,7 +408,12 @@ fn body() -> impl Strategy<Value = Body> {
             }),
         (name(), ".{0,200}")
             .prop_map(|(origin, text)| Body::ScenarioText(ScenarioText { origin, text })),
-        (any::<u32>(), any::<u64>()).prop_map(|(uav, nonce)| Body::Welcome(Welcome { uav, nonce })),
+        (any::<u32>(), any::<u64>(), any::<u64>()).prop_map(|(uav, nonce, next_seq)| {
+            Body::Welcome(Welcome {
+                next_seq,
+                ..Welcome::to(uav, nonce)
+            })
+        }),
     ]
 }
 

@@ -128,6 +128,8 @@ pub struct UavLine {
     pub distance_m: f64,
     /// Whether it vanished.
     pub lost: bool,
+    /// Its state in its last telemetry ("Done", "Flying", ...).
+    pub final_state: String,
 }
 
 /// Reads a report, panicking with the file's text when it does not parse.

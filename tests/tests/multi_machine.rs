@@ -360,3 +360,67 @@ fn a_drone_cut_off_past_its_failsafe_lands_and_the_others_cover_its_cells() {
         "{missing:?}"
     );
 }
+
+/// uav-1's link cut for 4 s (past the coordinator's 2 s rejoin grace, within the
+/// agent's 10 s failsafe) and healed: the coordinator gives it up and hands its cells
+/// to the others; back, the agent finds the fleet flying on without it, holds and
+/// asks to rejoin; the coordinator re-admits it from where it hovered, it takes back
+/// its uncovered cells and the mission completes with all three.
+#[test]
+fn a_drone_cut_off_past_the_grace_and_healed_is_readmitted() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let dir = scratch("netns-readmit");
+    let mut fleet = Fleet::start(4, dir.path(), "20", &[], false);
+    fleet.flying(dir.path(), Duration::from_secs(3));
+    fleet.link(2, false);
+    std::thread::sleep(Duration::from_secs(4));
+    fleet.link(2, true);
+    let status = wait_status(&mut fleet.coordinator, Duration::from_secs(300));
+    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    for (i, a) in fleet.agents.iter_mut().enumerate() {
+        let s = wait_status(a, Duration::from_secs(30));
+        assert!(
+            s.is_some_and(|s| s.success()),
+            "uav-{i}: {s:?}\n{}",
+            read(&format!("uav-{i}.log"))
+        );
+    }
+    let coord_log = read("coordinator.log");
+    assert!(status.is_some_and(|s| s.success()), "{coord_log}");
+    for said in [
+        "agent vanished",
+        "reassigned the uncovered cells",
+        "an agent asks to rejoin",
+        "a re-admitted UAV takes back its uncovered cells",
+    ] {
+        assert!(coord_log.contains(said), "{said}:\n{coord_log}");
+    }
+    let uav1 = read("uav-1.log");
+    for said in [
+        "coordinator lost: holding",
+        "asking to be re-admitted",
+        "re-admitted: going on from where the fleet knew this UAV",
+    ] {
+        assert!(uav1.contains(said), "{said}:\n{uav1}");
+    }
+    let report = read_report(&dir.path().join("report.json"));
+    assert_eq!(report.outcome, "completed", "{:?}", report.failure);
+    assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
+    assert_eq!(report.collisions, 0);
+    assert!(
+        report.per_uav.iter().all(|u| !u.lost),
+        "{:?}",
+        report.per_uav
+    );
+    // What uav-1 published while cut off never reached the recorder.
+    assert!(report.messages_published >= report.messages_logged);
+    // Reports named while uav-1 was cut off but not yet given up never reached it
+    // (lost with the link); every other report was applied by every peer.
+    let (_, missing) = reports_not_applied(dir.path(), "fleet.mcap");
+    assert!(
+        missing
+            .iter()
+            .all(|(_, uav, why)| *uav == 1 && why.contains("lost")),
+        "{missing:?}"
+    );
+}

@@ -37,9 +37,9 @@ use field_model::dynamic::DynamicField;
 use field_model::morphology::Refinement;
 use field_model::{Cell, Grid, Point};
 use protocol::msg::{
-    AgentHello, Barrier, Body, Clock, Envelope, FieldUpdate, FlightState, MessageRef, MissionPhase,
-    MissionStatus, MissionSummary, ObstacleMotion, ObstacleReport, PeerFix, Plan, PlanReason, Step,
-    Telemetry, UavId,
+    AgentHello, Barrier, Body, Clock, Envelope, FieldUpdate, FlightState, Joining, MessageRef,
+    MissionPhase, MissionStatus, MissionSummary, ObstacleMotion, ObstacleReport, PeerFix, Plan,
+    PlanReason, Step, StepDone, Telemetry, UavId, Welcome,
 };
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -194,6 +194,16 @@ struct AgentView {
     last_plan: Option<(f64, Plan)>,
     /// Header sequence numbers of the obstacle reports received from it.
     reports_in: BTreeSet<u64>,
+    /// The nonce of the agent process flying it ([`AgentHello::nonce`]).
+    nonce: Option<u64>,
+    /// A process asks to fly it again (restarted, or given up and back): its nonce.
+    /// It is re-admitted at the end of the tick.
+    rejoin: Option<u64>,
+    /// What its earlier processes counted, summed (a restarted process counts
+    /// from 0): the report adds it.
+    earlier: Option<StepDone>,
+    /// The smallest clearance its earlier processes saw, metres.
+    earlier_min_clearance_m: f64,
 }
 
 impl AgentView {
@@ -214,6 +224,10 @@ impl AgentView {
             final_count: None,
             last_plan: None,
             reports_in: BTreeSet::new(),
+            nonce: None,
+            rejoin: None,
+            earlier: None,
+            earlier_min_clearance_m: f64::INFINITY,
         }
     }
 
@@ -306,6 +320,12 @@ pub struct Mission {
     open: OpenTick,
     /// UAVs whose uncovered cells went to others.
     reassigned: BTreeSet<UavId>,
+    /// Each cell's region in the first plan: a UAV re-admitted takes back what of its
+    /// region is still uncovered.
+    initial_labels: Vec<u16>,
+    /// UAVs re-admitted at the end of the last tick: the next clock relays their last
+    /// telemetry to the others (they closed no tick since).
+    readmitted: BTreeSet<UavId>,
     global_replans: u64,
     collision_distance_m: f64,
     uav_collisions: u64,
@@ -364,6 +384,8 @@ impl Mission {
             pending_reports: Vec::new(),
             open: OpenTick::default(),
             reassigned: BTreeSet::new(),
+            initial_labels: Vec::new(),
+            readmitted: BTreeSet::new(),
             global_replans: 0,
             collision_distance_m,
             uav_collisions: 0,
@@ -421,11 +443,13 @@ impl Mission {
     }
 
     /// Takes one input. What an input means depends on the stage: hellos count while
-    /// joining, telemetry closing the open tick and obstacle reports while ticking,
-    /// an agent's last telemetry after the end; the rest is ignored.
+    /// joining (and, while ticking, ask for a re-admission), telemetry closing the
+    /// open tick and obstacle reports while ticking, an agent's last telemetry after
+    /// the end; the rest is ignored.
     pub fn handle(&mut self, input: Input) {
         match (self.stage, input) {
             (Stage::Joining, Input::Hello(h)) => self.admit(&h),
+            (Stage::InTick | Stage::Between, Input::Hello(h)) => self.ask_rejoin(&h),
             (Stage::InTick | Stage::Between, Input::ObstacleReport { msg, report }) => {
                 self.take_report(msg, report);
             }
@@ -442,6 +466,43 @@ impl Mission {
     fn admit(&mut self, h: &AgentHello) {
         if self.expected.contains(&h.uav) && self.joined.insert(h.uav) {
             tracing::info!(uav = h.uav, host = %h.host, pid = h.pid, "agent joined");
+        }
+        if let Some(a) = self.agents.get_mut(&h.uav) {
+            a.nonce = Some(h.nonce);
+        }
+    }
+
+    /// A hello while ticking: from a new process of a UAV (restarted; the one before
+    /// is gone and closes nothing more) or from one the mission gave up (its link
+    /// healed). Either is re-admitted at the end of the tick ([`Self::readmit`]). The
+    /// process flying the UAV says hello again only when given up; a new one before
+    /// the UAV closed any tick flies from its start like the others.
+    fn ask_rejoin(&mut self, h: &AgentHello) {
+        if self.point_to_point() {
+            return;
+        }
+        let Some(a) = self.agents.get_mut(&h.uav) else {
+            return;
+        };
+        if (a.alive && a.nonce == Some(h.nonce)) || a.rejoin == Some(h.nonce) {
+            return;
+        }
+        if a.last.is_none() && a.alive {
+            a.nonce = Some(h.nonce);
+            return;
+        }
+        tracing::info!(
+            uav = h.uav,
+            host = %h.host,
+            pid = h.pid,
+            restarted = a.nonce != Some(h.nonce),
+            "an agent asks to rejoin; re-admitting it at the end of the tick"
+        );
+        a.rejoin = Some(h.nonce);
+        if a.alive && self.stage == Stage::InTick && self.open.live.contains(&h.uav) {
+            // Its process before this one is gone: the tick waits for it no longer.
+            self.open.done.insert(h.uav);
+            self.open.covered.remove(&h.uav);
         }
     }
 
@@ -544,6 +605,7 @@ impl Mission {
                 a.last_plan = Some((0.0, msg));
             }
         }
+        self.initial_labels = plan.partition.labels.clone();
         self.plan = Some(plan);
         out.send(
             0.0,
@@ -589,12 +651,14 @@ impl Mission {
             .alive()
             .filter_map(|a| a.last.as_ref())
             .filter(|t| {
-                t.step
-                    .as_ref()
-                    .is_some_and(|s| s.tick.checked_add(1) == Some(tick))
+                self.readmitted.contains(&t.uav)
+                    || t.step
+                        .as_ref()
+                        .is_some_and(|s| s.tick.checked_add(1) == Some(tick))
             })
             .map(PeerFix::of)
             .collect();
+        self.readmitted.clear();
         self.stage = Stage::InTick;
         let clock = Clock {
             sim_time_s: t0,
@@ -683,11 +747,24 @@ impl Mission {
         self.credit_coverage();
         self.measure_separation();
         self.merge_changes(t0, out)?;
+        let (joining, repartitioned) = self.readmit();
         let mut replanned = self.due_replans();
         replanned.extend(self.reassign_lost());
         replanned.extend(self.due_cleanups());
+        replanned.extend(repartitioned.iter().copied());
         for id in replanned {
-            self.replan(id, out, host)?;
+            let reason = if repartitioned.contains(&id) {
+                PlanReason::Repartition
+            } else {
+                PlanReason::FieldChanged
+            };
+            let planned = self.replan(id, reason, out, host)?;
+            if !planned && joining.iter().any(|(u, _)| *u == id) {
+                self.hold_plan(id, out)?;
+            }
+        }
+        for (u, nonce) in joining {
+            self.welcome_back(u, nonce, out)?;
         }
         let (to_cover, done_cells) = self.coverage_counts();
         if self.tick.is_multiple_of(COVERAGE_EVERY_TICKS) {
@@ -933,14 +1010,16 @@ impl Mission {
 
     /// Replans the uncovered remainder of `id`'s region from where it is, records
     /// the call and publishes the new plan (if the region has anything left).
+    /// Returns whether it published a plan.
     fn replan(
         &mut self,
         id: UavId,
+        reason: PlanReason,
         out: &mut impl Outputs,
         host: &impl Host,
-    ) -> Result<(), MissionError> {
+    ) -> Result<bool, MissionError> {
         let Some(position) = self.agents.get(&id).and_then(AgentView::position) else {
-            return Ok(());
+            return Ok(false);
         };
         let done_cells: Vec<Cell> = self
             .covered
@@ -979,33 +1058,163 @@ impl Mission {
             Ok(p) => p,
             Err(e) => {
                 tracing::warn!(uav = id, "remainder replan failed: {e}");
-                return Ok(());
+                return Ok(false);
             }
         };
         out.send(self.sim_s, Body::PlanningRecord(record?))?;
         self.calls += 1;
         self.global_replans += 1;
-        let Some(np) = new_plan else { return Ok(()) };
+        let Some(np) = new_plan else { return Ok(false) };
         let Some(a) = self.agents.get_mut(&id) else {
-            return Ok(());
+            return Ok(false);
         };
         a.plan_version += 1;
         let version = a.plan_version;
         let plan = self.plan.as_mut().expect("a ticking mission has a plan");
         let region = records::region_of(&plan.partition.region_cells(id as usize));
-        let msg = records::plan_message(
-            &np,
-            version,
-            self.field_version,
-            PlanReason::FieldChanged,
-            region,
-        );
+        let msg = records::plan_message(&np, version, self.field_version, reason, region);
         out.send(self.sim_s, Body::Plan(msg.clone()))?;
         a.last_plan = Some((self.sim_s, msg));
         match plan.uavs.iter_mut().find(|u| u.uav == id as usize) {
             Some(slot) => *slot = np,
             None => plan.uavs.push(np),
         }
+        Ok(true)
+    }
+
+    /// The UAVs asking to rejoin are in the mission again from the next tick: alive,
+    /// with their process's nonce. One whose uncovered cells went to others takes
+    /// back those of its first region that are still uncovered (nothing else: the
+    /// others' work stays theirs), and every UAV that gives cells back replans.
+    /// Returns the UAVs re-admitted with their nonces, and the UAVs to replan (the
+    /// re-admitted ones from where the fleet last knew them).
+    fn readmit(&mut self) -> (Vec<(UavId, u64)>, BTreeSet<UavId>) {
+        let joining: Vec<(UavId, u64)> = self
+            .agents
+            .values()
+            .filter_map(|a| Some((a.uav, a.rejoin?)))
+            .collect();
+        let mut replan = BTreeSet::new();
+        if joining.is_empty() || self.point_to_point() {
+            return (joining, replan);
+        }
+        for &(u, nonce) in &joining {
+            let a = self.agents.get_mut(&u).expect("asked by a known UAV");
+            if a.nonce != Some(nonce) {
+                // A new process: what the one before counted stays in the report.
+                // Its last telemetry counted the messages before it.
+                let mut last = a.last.as_mut().and_then(|t| t.step.take());
+                if let Some(s) = &mut last {
+                    s.messages_published = s.messages_published.saturating_add(1);
+                }
+                a.earlier = Some(merge_counts(a.earlier.as_ref(), last.as_ref()));
+                if let Some(t) = &a.last {
+                    a.earlier_min_clearance_m = a.earlier_min_clearance_m.min(t.min_clearance_m);
+                }
+                a.final_count = None;
+            }
+            a.alive = true;
+            a.nonce = Some(nonce);
+            a.rejoin = None;
+            a.done_ticks = 0;
+            a.unsafe_ticks = 0;
+            a.replan_wanted = false;
+            a.cleanups = 0;
+            a.cleanup_tried.clear();
+            self.readmitted.insert(u);
+            replan.insert(u);
+            if self.reassigned.remove(&u) {
+                let plan = self.plan.as_mut().expect("a ticking mission has a plan");
+                let gp = self.refinement.grid();
+                let mine = u as u16;
+                for (i, label) in plan.partition.labels.iter_mut().enumerate() {
+                    if self.initial_labels.get(i) == Some(&mine)
+                        && *label != mine
+                        && !self.covered[i]
+                        && gp.is_free_index(i)
+                    {
+                        if *label != crate::partition::NO_REGION {
+                            replan.insert(*label as UavId);
+                        }
+                        *label = mine;
+                    }
+                }
+                tracing::info!(uav = u, from = ?replan, "a re-admitted UAV takes back its uncovered cells");
+            }
+        }
+        replan.retain(|u| self.is_alive(*u));
+        (joining, replan)
+    }
+
+    /// A re-admitted UAV whose region has nothing left (or no route from where it
+    /// is): a plan that holds where it is, so it flies the next tick's barrier with
+    /// a plan of its own and lands (done) there.
+    fn hold_plan(&mut self, id: UavId, out: &mut impl Outputs) -> Result<(), MissionError> {
+        let Some(a) = self.agents.get_mut(&id) else {
+            return Ok(());
+        };
+        let Some(p) = a.position() else {
+            return Ok(());
+        };
+        a.plan_version += 1;
+        let plan = self.plan.as_ref().expect("a ticking mission has a plan");
+        let msg = Plan {
+            plan_version: a.plan_version,
+            uav: id,
+            field_version: self.field_version,
+            reason: PlanReason::Repartition,
+            route: vec![[p.x, p.y]],
+            critical_nodes: Vec::new(),
+            region: records::region_of(&plan.partition.region_cells(id as usize)),
+            length_m: 0.0,
+            energy_j: 0.0,
+        };
+        out.send(self.sim_s, Body::Plan(msg.clone()))?;
+        a.last_plan = Some((self.sim_s, msg));
+        Ok(())
+    }
+
+    /// Tells a re-admitted UAV's process where it goes on from: the tick it flies
+    /// first, where the fleet last knew it, and the field and reports of that tick's
+    /// barrier.
+    fn welcome_back(
+        &mut self,
+        uav: UavId,
+        nonce: u64,
+        out: &mut impl Outputs,
+    ) -> Result<(), MissionError> {
+        let Some(a) = self.agents.get(&uav) else {
+            return Ok(());
+        };
+        let start = self.input.starts.get(uav as usize).copied();
+        let (position, heading_rad, distance_m, energy_j) = match &a.last {
+            Some(t) => (t.position, t.heading_rad, t.distance_m, t.energy_j),
+            None => match start {
+                Some(p) => ([p.x, p.y], std::f64::consts::FRAC_PI_2, 0.0, 0.0),
+                None => return Ok(()),
+            },
+        };
+        let joining = Joining {
+            tick: self.tick + 1,
+            position,
+            heading_rad,
+            distance_m,
+            energy_j,
+            field: self.field_map(),
+            reports: self
+                .agents
+                .values()
+                .filter_map(|a| a.last_report_seq.map(|s| (a.uav, s)))
+                .collect(),
+        };
+        tracing::info!(uav, tick = joining.tick, at = ?position, "re-admitted");
+        out.send(
+            self.sim_s,
+            Body::Welcome(Welcome {
+                joining: Some(Box::new(joining)),
+                ..Welcome::to(uav, nonce)
+            }),
+        )?;
         Ok(())
     }
 
@@ -1060,5 +1269,42 @@ impl Mission {
             )));
         }
         None
+    }
+}
+
+/// What `earlier` processes of a UAV counted and what `now`'s last telemetry counts,
+/// summed (the largest turn, the latest tick and report).
+fn merge_counts(earlier: Option<&StepDone>, now: Option<&StepDone>) -> StepDone {
+    let zero = StepDone {
+        tick: 0,
+        last_report_seq: None,
+        messages_published: 0,
+        collisions: 0,
+        max_turn_rad: 0.0,
+        replans: 0,
+        obstacle_reports: 0,
+        stop_turns: 0,
+        last: false,
+        dropped: Default::default(),
+    };
+    let (Some(e), Some(n)) = (earlier, now) else {
+        return earlier.or(now).cloned().unwrap_or(zero);
+    };
+    let mut dropped = e.dropped.clone();
+    for (r, c) in &n.dropped {
+        let d = dropped.entry(*r).or_default();
+        *d = d.saturating_add(*c);
+    }
+    StepDone {
+        tick: n.tick.max(e.tick),
+        last_report_seq: n.last_report_seq.or(e.last_report_seq),
+        messages_published: e.messages_published.saturating_add(n.messages_published),
+        collisions: e.collisions.saturating_add(n.collisions),
+        max_turn_rad: e.max_turn_rad.max(n.max_turn_rad),
+        replans: e.replans.saturating_add(n.replans),
+        obstacle_reports: e.obstacle_reports.saturating_add(n.obstacle_reports),
+        stop_turns: e.stop_turns.saturating_add(n.stop_turns),
+        last: n.last,
+        dropped,
     }
 }

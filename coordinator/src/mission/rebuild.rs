@@ -176,9 +176,33 @@ fn agent_inputs<'a>(log: &'a [Logged], starts: &[usize]) -> Vec<Vec<&'a Envelope
     for v in counted.values_mut() {
         v.sort_unstable();
     }
+    // A hello under way asks for a re-admission, which the mission grants at the end
+    // of the tick it took the hello in: the tick before the one its welcome back
+    // names. One no welcome back answers came too late for the log.
+    let welcomed_back: std::collections::BTreeMap<(UavId, u64), u64> = log
+        .iter()
+        .filter(|e| e.header.sender == sender::COORDINATOR)
+        .filter_map(|e| match &e.body {
+            Body::Welcome(w) => w.joining.as_ref().map(|j| ((w.uav, w.nonce), j.tick)),
+            _ => None,
+        })
+        .collect();
     let mut out: Vec<Vec<&Envelope>> = vec![Vec::new(); ticks];
     for (i, e) in log.iter().enumerate() {
         if e.header.sender == sender::COORDINATOR {
+            continue;
+        }
+        if let Body::AgentHello(h) = &e.body
+            && by_place(i) >= 1
+        {
+            // One of no epoch is only welcomed (it may be replayed).
+            if e.header.epoch != 0
+                && let Some(k) = welcomed_back
+                    .get(&(h.uav, h.nonce))
+                    .and_then(|t| in_range(t.saturating_sub(1)))
+            {
+                out[k].push(e);
+            }
             continue;
         }
         let k = match &e.body {
@@ -247,7 +271,8 @@ impl Checker {
                 continue;
             }
             match &e.body {
-                Body::ScenarioText(_) | Body::Welcome(_) | Body::Clock(_) => continue,
+                Body::ScenarioText(_) | Body::Clock(_) => continue,
+                Body::Welcome(w) if w.joining.is_none() => continue,
                 Body::MissionStatus(s) if s.phase == protocol::msg::MissionPhase::Planning => {
                     continue;
                 }

@@ -133,8 +133,30 @@ fn finite(v: f64) -> Option<f64> {
     (v.is_finite() && v < f64::MAX).then_some(v)
 }
 
-fn step_of(a: &AgentView) -> Option<&StepDone> {
-    a.last.as_ref().and_then(|t| t.step.as_ref())
+/// What the UAV's processes counted, as of their last telemetry: a restarted one's
+/// figures added to what the ones before it counted.
+fn step_of(a: &AgentView) -> Option<StepDone> {
+    let now = a.last.as_ref().and_then(|t| t.step.as_ref());
+    if a.earlier.is_none() && now.is_none() {
+        return None;
+    }
+    Some(super::merge_counts(a.earlier.as_ref(), now))
+}
+
+/// The smallest clearance the UAV's processes saw, metres.
+fn min_clearance_of(a: &AgentView) -> Option<f64> {
+    let now = a.last.as_ref().map(|t| t.min_clearance_m);
+    match (now, a.earlier.is_some()) {
+        (Some(c), _) => Some(c.min(a.earlier_min_clearance_m)),
+        (None, true) => Some(a.earlier_min_clearance_m),
+        (None, false) => None,
+    }
+}
+
+/// Messages the UAV's earlier processes published, as far as their last telemetry
+/// counted them.
+fn earlier_published(a: &AgentView) -> u64 {
+    a.earlier.as_ref().map_or(0, |e| e.messages_published)
 }
 
 impl Mission {
@@ -175,7 +197,7 @@ impl Mission {
             min_clearance_m: self
                 .agents
                 .values()
-                .filter_map(|a| a.last.as_ref().map(|t| t.min_clearance_m))
+                .filter_map(min_clearance_of)
                 .fold(f64::INFINITY, f64::min),
             max_turn_rad: steps().map(|s| s.max_turn_rad).fold(0.0, f64::max),
             per_uav: self.agents.values().map(|a| self.uav_summary(a)).collect(),
@@ -244,8 +266,13 @@ impl Mission {
     /// sent it (it vanished) the count its last telemetry gave plus that telemetry.
     pub fn agents_published(&self) -> u64 {
         total(self.agents.values().map(|a| {
-            a.final_count
-                .unwrap_or_else(|| step_of(a).map_or(0, |s| s.messages_published.saturating_add(1)))
+            let now = a.final_count.unwrap_or_else(|| {
+                a.last
+                    .as_ref()
+                    .and_then(|t| t.step.as_ref())
+                    .map_or(0, |s| s.messages_published.saturating_add(1))
+            });
+            now.saturating_add(earlier_published(a))
         }))
     }
 
@@ -329,6 +356,7 @@ impl Mission {
     fn uav_report(&self, a: &AgentView) -> UavReport {
         let t = a.last.as_ref();
         let s = step_of(a);
+        let s = s.as_ref();
         UavReport {
             uav: a.uav,
             distance_m: t.map_or(0.0, |t| t.distance_m),
@@ -336,13 +364,16 @@ impl Mission {
             replans: s.map_or(0, |s| s.replans),
             obstacle_reports: s.map_or(0, |s| s.obstacle_reports),
             covered_cells: self.covered_by.get(&a.uav).copied().unwrap_or(0),
-            min_clearance_m: t.and_then(|t| finite(t.min_clearance_m)),
+            min_clearance_m: min_clearance_of(a).and_then(finite),
             max_turn_rad: s.map_or(0.0, |s| s.max_turn_rad),
             stop_turns: s.map_or(0, |s| s.stop_turns),
             collisions: s.map_or(0, |s| s.collisions),
             final_state: t.map_or("Idle".into(), |t| format!("{:?}", t.state)),
             lost: !a.alive && a.final_count.is_none(),
-            messages_published: a.final_count.unwrap_or(0),
+            messages_published: a
+                .final_count
+                .unwrap_or(0)
+                .saturating_add(earlier_published(a)),
             dropped: s.map(|s| s.dropped.clone()).unwrap_or_default(),
         }
     }

@@ -650,3 +650,149 @@ fn telemetry_and_reports_sent_again_are_taken_once() {
     );
     assert!(m.tick_complete());
 }
+
+fn hello_from(uav: UavId, nonce: u64) -> Input {
+    match hello(uav) {
+        Input::Hello(h) => Input::Hello(AgentHello { nonce, ..h }),
+        _ => unreachable!("hello() makes a hello"),
+    }
+}
+
+fn welcomes_back(out: &[(f64, Body)]) -> Vec<(UavId, u64, Joining)> {
+    out.iter()
+        .filter_map(|(_, b)| match b {
+            Body::Welcome(w) => w.joining.as_ref().map(|j| (w.uav, w.nonce, (**j).clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Tick 1 flown by both UAVs, each at its start; uav-1 covers `cell`.
+fn both_fly_tick_one(m: &mut Mission, cell: Cell) {
+    m.begin_tick().expect("stage").expect("live");
+    let (p0, p1) = (start_of(m, 0), start_of(m, 1));
+    m.handle(telemetry(0, 1, p0, FlightState::Flying, &[], None));
+    m.handle(telemetry(1, 1, p1, FlightState::Flying, &[cell], None));
+    assert!(m.tick_complete());
+    m.end_tick(&mut Vec::new(), &Inline).expect("end_tick");
+}
+
+#[test]
+fn a_uav_given_up_that_says_hello_again_is_readmitted_and_takes_its_cells_back() {
+    let (mut m, _) = started();
+    let first_region = region_cells(&m, 1);
+    let covered = first_region[0];
+    both_fly_tick_one(&mut m, covered);
+    // Tick 2: uav-1's link is cut past the rejoin grace; its cells go to uav-0.
+    m.begin_tick().expect("stage").expect("live");
+    m.handle(telemetry(
+        0,
+        2,
+        start_of(&m, 0),
+        FlightState::Flying,
+        &[],
+        None,
+    ));
+    m.handle(Input::Vanished(1));
+    let mut out = Vec::new();
+    m.end_tick(&mut out, &Inline).expect("end_tick");
+    assert_eq!(region_cells(&m, 1), vec![covered], "uav-0 has the others");
+    // Tick 3: back, the same process says hello again.
+    let (_, clock) = m.begin_tick().expect("stage").expect("live");
+    assert_eq!(clock.step.expect("lock-step").barrier.agents, vec![0]);
+    m.handle(telemetry(
+        0,
+        3,
+        start_of(&m, 0),
+        FlightState::Flying,
+        &[],
+        None,
+    ));
+    m.handle(hello_from(1, 1));
+    assert!(m.tick_complete(), "it waits for no one given up");
+    let mut out = Vec::new();
+    m.end_tick(&mut out, &Inline).expect("end_tick");
+    // It takes back its first region's uncovered cells, and both replan.
+    let mut back = region_cells(&m, 1);
+    back.sort();
+    let mut expected = first_region;
+    expected.sort();
+    assert_eq!(back, expected, "the cell it covered stayed its own");
+    let plans = plans(&out);
+    assert_eq!(
+        plans.iter().map(|p| (p.uav, p.reason)).collect::<Vec<_>>(),
+        vec![(0, PlanReason::Repartition), (1, PlanReason::Repartition)]
+    );
+    let welcomed = welcomes_back(&out);
+    assert_eq!(welcomed.len(), 1);
+    let (uav, nonce, j) = &welcomed[0];
+    assert_eq!((*uav, *nonce, j.tick), (1, 1, 4));
+    let p1 = start_of(&m, 1);
+    assert_eq!(j.position, [p1.x, p1.y], "where its last telemetry left it");
+    assert_eq!(j.distance_m, 1.0);
+    assert_eq!(j.field.field_version, m.field_version);
+    // Tick 4 flies both, uav-1 on its new plan, its last fix relayed to uav-0.
+    let (_, clock) = m.begin_tick().expect("stage").expect("live");
+    let step = clock.step.expect("lock-step");
+    assert_eq!(step.barrier.agents, vec![0, 1]);
+    let v1 = plans
+        .iter()
+        .find(|p| p.uav == 1)
+        .expect("uav-1's plan")
+        .plan_version;
+    assert!(step.barrier.plans.contains(&(1, v1)));
+    assert!(step.peers.iter().any(|p| p.uav == 1));
+}
+
+#[test]
+fn a_new_process_of_a_live_uav_closes_its_tick_and_is_readmitted() {
+    let (mut m, _) = started();
+    both_fly_tick_one(&mut m, Cell::new(20, 1));
+    // Tick 2: uav-1 was killed and restarted at once; the new process says hello.
+    m.begin_tick().expect("stage").expect("live");
+    m.handle(telemetry(
+        0,
+        2,
+        start_of(&m, 0),
+        FlightState::Flying,
+        &[],
+        None,
+    ));
+    assert!(!m.tick_complete());
+    m.handle(hello_from(1, 2));
+    assert!(m.tick_complete(), "the process before is gone");
+    let mut out = Vec::new();
+    m.end_tick(&mut out, &Inline).expect("end_tick");
+    let plans = plans(&out);
+    assert_eq!(
+        plans.iter().map(|p| (p.uav, p.reason)).collect::<Vec<_>>(),
+        vec![(1, PlanReason::Repartition)],
+        "its region is its own still: only it replans"
+    );
+    assert_eq!(welcomes_back(&out)[0].2.tick, 3);
+    // What the first process counted stays in the report.
+    assert_eq!(m.agents_published(), (2 * 2 + 1) + (2 + 1));
+    // Its hellos from now on change nothing.
+    m.begin_tick().expect("stage").expect("live");
+    m.handle(hello_from(1, 2));
+    m.handle(telemetry(
+        0,
+        3,
+        start_of(&m, 0),
+        FlightState::Flying,
+        &[],
+        None,
+    ));
+    m.handle(telemetry(
+        1,
+        3,
+        start_of(&m, 1),
+        FlightState::Flying,
+        &[],
+        None,
+    ));
+    let mut out = Vec::new();
+    m.end_tick(&mut out, &Inline).expect("end_tick");
+    assert!(welcomes_back(&out).is_empty());
+    assert_eq!(m.agents_published(), (2 * 3 + 1) + (2 * 3 + 1) + (2 + 1));
+}

@@ -588,6 +588,14 @@ impl Agent {
         self.calls
     }
 
+    /// Goes on from what an earlier process of this UAV flew and used (a UAV
+    /// re-admitted to a mission under way): its odometer, energy and battery.
+    pub fn continue_from(&mut self, distance_m: f64, energy_j: f64) {
+        self.uav.distance_m = distance_m;
+        self.uav.energy_j = energy_j;
+        self.uav.battery_j = (self.config.flight.battery_capacity_j - energy_j).max(0.0);
+    }
+
     /// Whether it flies home on a failsafe ([`AgentInput::ReturnHome`]).
     pub fn returning(&self) -> bool {
         self.returning

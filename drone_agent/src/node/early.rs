@@ -142,6 +142,22 @@ impl Inbox {
         None
     }
 
+    /// Re-admitted at `tick` on a field of `field_version` that holds each peer's
+    /// reports up to the sequence number `reports` gives: what came before is not
+    /// waited for, applied or kept.
+    pub(super) fn rejoin(&mut self, tick: u64, field_version: u64, reports: &[(UavId, u64)]) {
+        self.clocks.retain(|k, _| *k >= tick);
+        self.field_version_applied = field_version;
+        self.field_updates.retain(|v, _| *v > field_version);
+        for &(u, seq) in reports {
+            let seen = self.report_seen.entry(u).or_insert(seq);
+            *seen = (*seen).max(seq);
+            if let Some(m) = self.reports.get_mut(&u) {
+                m.retain(|k, _| *k > seq);
+            }
+        }
+    }
+
     /// No clock has come yet.
     pub(super) fn has_no_clock(&self) -> bool {
         self.clocks.is_empty()
@@ -274,6 +290,15 @@ impl EarlyReports {
             names,
             grid,
             ..Self::default()
+        }
+    }
+
+    /// Re-admitted on a field that holds each peer's reports up to the sequence
+    /// number `reports` gives: they count as applied.
+    pub(super) fn rejoin(&mut self, reports: &[(UavId, u64)]) {
+        for &(u, seq) in reports {
+            let a = self.applied.entry(u).or_insert(seq);
+            *a = (*a).max(seq);
         }
     }
 

@@ -22,11 +22,12 @@ use crate::sim::track::TrackMetrics;
 use convert::{Emitted, cells_of, emit, pt, telemetry};
 use early::{EarlyReports, Inbox};
 use field_model::dynamic::DynamicField;
-use field_model::{Cell, Point, Vector};
+use field_model::{Cell, Grid, Point, Vector};
 use protocol::auth::FleetKey;
 use protocol::guard::{Bounds, Drops, EpochRule, Guard};
 use protocol::msg::{
-    AgentHello, Barrier, Body, Envelope, FlightState, MissionPhase, Stamper, Step, StepDone, UavId,
+    AgentHello, Barrier, Body, Envelope, FlightState, Joining, MissionPhase, Stamper, Step,
+    StepDone, UavId,
 };
 use protocol::topic::{FleetId, sender};
 
@@ -187,6 +188,21 @@ pub struct AgentNode {
     nonce: u64,
     /// The epoch its last hello carried (0 before the welcome).
     hello_epoch: u64,
+    /// Sequence numbers jumped over to go on past an earlier process's
+    /// ([`protocol::msg::Welcome::next_seq`]): not published.
+    seq_skipped: u64,
+    /// The field G as the scenario knows it at the start (a re-admitted UAV's map is
+    /// this with the coordinator's field map over it).
+    known_at_start: Grid,
+    /// The coordinator re-admits this UAV: where it goes on from, not applied yet,
+    /// with the simulated time it was sent at.
+    joining: Option<(f64, Box<Joining>)>,
+    /// The tick it was re-admitted at last, if it was, and whether the loop has
+    /// heard of it yet ([`Self::take_rejoined`]).
+    rejoined: Option<(u64, bool)>,
+    /// The coordinator flies on without this UAV: it holds and asks to be
+    /// re-admitted.
+    asking: bool,
     /// When the way home began, simulated seconds.
     return_began_s: f64,
     /// The longest flight home, simulated seconds, before it lands where it is.
@@ -216,6 +232,7 @@ impl AgentNode {
             count: starts.len(),
         })?;
         let known = scenario.known_field().occupancy_at(0.0);
+        let known_at_start = known.clone();
         let mut schedule = scenario.known_field();
         schedule.equipment.clear();
         schedule.invalidate();
@@ -282,6 +299,11 @@ impl AgentNode {
             published_before: 0,
             nonce,
             hello_epoch: 0,
+            seq_skipped: 0,
+            known_at_start,
+            joining: None,
+            rejoined: None,
+            asking: false,
             return_began_s: 0.0,
             max_return_s,
         })
@@ -312,7 +334,7 @@ impl AgentNode {
     /// Messages published so far (those sent again, and those its process sent
     /// before the node, included).
     pub fn published(&self) -> u64 {
-        self.stamper.next_seq() + self.resent + self.published_before
+        (self.stamper.next_seq() - self.seq_skipped) + self.resent + self.published_before
     }
 
     /// Counts `n` messages its process published before the node in its totals.
@@ -398,6 +420,22 @@ impl AgentNode {
         let Some(env) = self.guard.admit(topic, payload) else {
             return;
         };
+        if let Body::Welcome(w) = &env.body
+            && w.uav == self.me
+            && w.nonce == self.nonce
+        {
+            // The welcome that names the epoch says where this process's sequence
+            // numbers go on from (past an earlier process's of this UAV).
+            if self.stamper.epoch() == 0 && w.next_seq > self.stamper.next_seq() {
+                self.seq_skipped += w.next_seq - self.stamper.next_seq();
+                self.stamper.set_next_seq(w.next_seq);
+            }
+            if let Some(j) = &w.joining
+                && j.tick >= self.next_tick
+            {
+                self.joining = Some((env.header.sim_time_s, j.clone()));
+            }
+        }
         if let Body::Clock(c) = &env.body
             && let Some(step) = &c.step
         {
@@ -414,6 +452,90 @@ impl AgentNode {
                 }
             }
         }
+        if let Some((sim_s, j)) = self.joining.take()
+            && let Err(e) = self.rejoin(sim_s, &j)
+        {
+            tracing::warn!(
+                uav = self.me,
+                "cannot go on from the coordinator's welcome back: {e}"
+            );
+        }
+    }
+
+    /// The coordinator re-admitted this UAV from tick `j.tick`: the agent goes on from
+    /// where the fleet knew it (a restarted process knows nothing of its own; one
+    /// given up hovered there since), on the coordinator's field with the reports
+    /// it holds, and forgets the ticks flown without it.
+    fn rejoin(&mut self, sim_s: f64, j: &Joining) -> Result<(), NodeError> {
+        let mut known = self.known_at_start.clone();
+        for i in 0..known.len() {
+            let c = known.cell(i);
+            if let Some(free) = j.field.is_free([c.x, c.y]) {
+                known.set_obstacle(c, !free);
+            }
+        }
+        let config = self.agent.config().clone();
+        let mut agent = Agent::new(config, known, pt(j.position), j.heading_rad)?;
+        agent.continue_from(j.distance_m, j.energy_j);
+        self.agent = agent;
+        let others: Vec<(UavId, u64)> = j
+            .reports
+            .iter()
+            .copied()
+            .filter(|(u, _)| *u != self.me)
+            .collect();
+        self.inbox.rejoin(j.tick, j.field.field_version, &others);
+        self.early = EarlyReports::new(self.early.names().to_vec(), self.early.grid());
+        self.early.rejoin(&others);
+        self.next_tick = j.tick;
+        self.sim_s = sim_s;
+        self.failsafe = None;
+        self.asking = false;
+        self.rejoined = Some((j.tick, false));
+        tracing::info!(
+            uav = self.me,
+            tick = j.tick,
+            sim_s,
+            at = ?j.position,
+            field_version = j.field.field_version,
+            "re-admitted: going on from where the fleet knew this UAV"
+        );
+        Ok(())
+    }
+
+    /// Whether the coordinator re-admitted this UAV since the last call.
+    pub fn take_rejoined(&mut self) -> bool {
+        match &mut self.rejoined {
+            Some((_, heard)) if !*heard => {
+                *heard = true;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// The tick the coordinator re-admitted this UAV at last, if it did.
+    pub fn rejoined_at(&self) -> Option<u64> {
+        self.rejoined.map(|(t, _)| t)
+    }
+
+    /// The coordinator flies on without this UAV ([`Self::given_up`]): it holds where
+    /// it is, says so, and asks to be re-admitted (its hellos, [`Self::wants_hello`]).
+    /// Returns whether it began to ask.
+    pub fn ask_back(&mut self, wire: &mut dyn Wire) -> Result<bool, NodeError> {
+        if !self.given_up() {
+            return Ok(false);
+        }
+        self.asking = true;
+        self.failsafe = Some(Failsafe::Holding);
+        tracing::warn!(
+            uav = self.me,
+            sim_s = self.sim_s,
+            at = ?self.agent.uav().position,
+            "the coordinator flies on without this UAV: holding, asking to be re-admitted"
+        );
+        self.state_telemetry(wire, Vec::new())?;
+        Ok(true)
     }
 
     /// The nonce of this node's hellos.
@@ -432,9 +554,13 @@ impl AgentNode {
         self.guard.drops()
     }
 
-    /// Whether the agent should (still) say hello: no clock has come yet.
+    /// Whether the agent should (still) say hello: no clock has come yet, or the
+    /// mission goes on without it (started late or restarted, or given up) and it
+    /// asks to be re-admitted.
     pub fn wants_hello(&self) -> bool {
-        self.next_tick == 1 && self.inbox.has_no_clock()
+        (self.next_tick == 1 && self.inbox.has_no_clock())
+            || self.late().is_some()
+            || (self.asking && self.failsafe == Some(Failsafe::Holding))
     }
 
     /// Says hello to the coordinator.
@@ -444,7 +570,10 @@ impl AgentNode {
             pid,
             host,
             software_version: env!("CARGO_PKG_VERSION").to_string(),
-            position: Some([self.start.x, self.start.y]),
+            position: Some({
+                let p = self.agent.uav().position;
+                [p.x, p.y]
+            }),
             nonce: self.nonce,
         };
         self.hello_epoch = self.stamper.epoch();
@@ -479,7 +608,8 @@ impl AgentNode {
 
     /// Whether the coordinator has given this UAV up: it releases later ticks whose
     /// barrier leaves it out, and the tick it waits for is not among them (it was
-    /// cut off past the coordinator's rejoin grace, say). It is not re-admitted.
+    /// cut off past the coordinator's rejoin grace, say). It may ask to be
+    /// re-admitted ([`Self::ask_back`]).
     pub fn given_up(&self) -> bool {
         let me = self.me;
         self.failsafe.is_none()
@@ -494,8 +624,8 @@ impl AgentNode {
 
     /// Whether a mission is under way without this agent, which has flown nothing: a
     /// clock of a later tick than the first came (it was restarted, or started late;
-    /// tick 2 is never released before every agent has flown tick 1). It cannot
-    /// join such a mission.
+    /// tick 2 is never released before every agent has flown tick 1). It says hello
+    /// until the coordinator re-admits it.
     pub fn late(&self) -> Option<u64> {
         if self.next_tick != 1 {
             return None;
@@ -975,10 +1105,7 @@ max_sim_s = 60.0
                     .unwrap()
                     .with_epoch(epoch),
             };
-            let welcome = Welcome {
-                uav: node.uav(),
-                nonce: node.nonce(),
-            };
+            let welcome = Welcome::to(node.uav(), node.nonce());
             c.send(node, 0.0, welcome);
             c
         }
@@ -1164,10 +1291,7 @@ max_sim_s = 60.0
         };
         // A replayed log: its welcome (to the recorded process's nonce), its status,
         // its first clock.
-        let recorded = Welcome {
-            uav: 0,
-            nonce: node.nonce() ^ 1,
-        };
+        let recorded = Welcome::to(0, node.nonce() ^ 1);
         old.send(&mut node, 0.0, recorded);
         old.send(
             &mut node,
@@ -1215,6 +1339,118 @@ max_sim_s = 60.0
         // Tick 3 lost on the way; tick 4 waits for uav-1 only.
         c.clock(&mut node, 4, vec![1]);
         assert!(node.given_up());
+    }
+
+    /// A welcome back re-admitting uav-0 at `tick`, at `position`, on a field where
+    /// the cell (20, 5) is known blocked (field version 3), uav-1's reports up to 7
+    /// in it.
+    fn welcome_back(node: &AgentNode, tick: u64, position: [f64; 2]) -> Welcome {
+        let (w, h) = (40, 20);
+        let mut cells = vec![protocol::msg::FieldMap::FREE; w * h];
+        cells[5 * w + 20] = protocol::msg::FieldMap::OBSTACLE;
+        Welcome {
+            joining: Some(Box::new(Joining {
+                tick,
+                position,
+                heading_rad: 0.0,
+                distance_m: 12.0,
+                energy_j: 900.0,
+                field: protocol::msg::FieldMap {
+                    width: w as u32,
+                    height: h as u32,
+                    cell_size_m: 1.0,
+                    field_version: 3,
+                    cells,
+                },
+                reports: vec![(1, 7)],
+            })),
+            ..Welcome::to(node.uav(), node.nonce())
+        }
+    }
+
+    #[test]
+    fn a_uav_given_up_holds_asks_back_and_goes_on_from_its_welcome_back() {
+        let (mut node, mut c, _) = flying(2);
+        c.clock(&mut node, 4, vec![1]);
+        let mut out = Vec::new();
+        assert!(node.ask_back(&mut out).unwrap());
+        assert_eq!(node.failsafe(), Some(Failsafe::Holding));
+        assert!(node.wants_hello(), "it asks to be re-admitted");
+        // A welcome back for another process is not its own.
+        let mut other = welcome_back(&node, 6, [10.5, 10.5]);
+        other.nonce ^= 1;
+        c.send(&mut node, 2.5, other);
+        assert!(!node.take_rejoined());
+        let back = welcome_back(&node, 6, [10.5, 10.5]);
+        c.send(&mut node, 2.5, back);
+        assert!(node.take_rejoined());
+        assert!(!node.take_rejoined(), "heard once");
+        assert_eq!(node.failsafe(), None);
+        assert!(!node.wants_hello());
+        assert_eq!(node.rejoined_at(), Some(6));
+        let u = node.agent().uav();
+        assert_eq!((u.position.x, u.position.y), (10.5, 10.5));
+        assert_eq!(u.distance_m, 12.0);
+        assert!(
+            !node
+                .agent()
+                .planner()
+                .map()
+                .grid()
+                .is_free(Cell::new(20, 5))
+        );
+        // Tick 6's barrier names field version 3 and uav-1's report 7: both held.
+        let clock = Clock {
+            sim_time_s: 2.5,
+            time_factor: 4.0,
+            paused: false,
+            step: Some(Step {
+                tick: 6,
+                step_s: 0.5,
+                barrier: Barrier {
+                    plans: vec![(0, 1)],
+                    field_version: 3,
+                    reports: vec![(1, 7)],
+                    agents: vec![0, 1],
+                },
+                peers: Vec::new(),
+            }),
+        };
+        c.send(&mut node, 2.5, clock);
+        assert_eq!(node.barrier_missing(), None);
+        node.fly_tick(&mut out).unwrap();
+        assert_eq!(node.sim_s(), 3.0);
+    }
+
+    #[test]
+    fn a_restarted_process_goes_on_past_the_sequence_numbers_of_the_one_before() {
+        let scenario = scenarios::Scenario::parse(FIELD, "node_unit.toml").unwrap();
+        let fleet = FleetId::new("node-unit").unwrap();
+        let mut node = AgentNode::new(&scenario, 0, &fleet, 0.05).unwrap();
+        let mut out = Vec::new();
+        node.hello(&mut out, 1, "test".into()).unwrap();
+        let mut c = Coordinator {
+            stamper: Stamper::new(&fleet, sender::COORDINATOR)
+                .unwrap()
+                .with_epoch(1),
+        };
+        let welcome = Welcome {
+            next_seq: 1 << 24,
+            ..Welcome::to(0, node.nonce())
+        };
+        c.send(&mut node, 0.0, welcome);
+        // A clock of a tick under way: the mission goes on without it.
+        c.clock(&mut node, 40, vec![1]);
+        assert_eq!(node.late(), Some(40));
+        assert!(node.wants_hello());
+        node.hello(&mut out, 1, "test".into()).unwrap();
+        assert_eq!(out[1].header.seq, 1 << 24);
+        assert_eq!(node.published(), 2, "numbers jumped over are not messages");
+        let back = welcome_back(&node, 41, [30.5, 4.5]);
+        c.send(&mut node, 20.0, back);
+        assert!(node.take_rejoined());
+        assert_eq!(node.late(), None);
+        assert!(!node.wants_hello());
     }
 
     #[test]

@@ -67,7 +67,7 @@ fn uav(u: UavId) -> Stamper {
 
 /// The welcome of coordinator `c` to agent `uav`'s hello of [`NONCE`].
 fn welcome(c: &mut Stamper, uav: UavId) -> Envelope {
-    c.stamp(0.0, Welcome { uav, nonce: NONCE })
+    c.stamp(0.0, Welcome::to(uav, NONCE))
 }
 
 /// The guard of agent `me` before its welcome.
@@ -113,7 +113,7 @@ fn an_agent_takes_the_epoch_of_the_welcome_to_its_nonce_and_then_only_it() {
     };
     // Before the welcome: a replayed welcome to another process, its plan and status,
     // and the live coordinator's first plan are all kept, none taken.
-    let replayed_welcome = old.stamp(0.0, Welcome { uav: 0, nonce: 7 });
+    let replayed_welcome = old.stamp(0.0, Welcome::to(0, 7));
     let replayed_plan = old.stamp(0.0, plan(0, 9));
     let replayed_status = old.stamp(0.0, status.clone());
     let live_plan = c.stamp(0.0, plan(0, 1));
@@ -159,13 +159,7 @@ fn an_agent_takes_the_epoch_of_the_welcome_to_its_nonce_and_then_only_it() {
 fn a_welcome_to_another_nonce_or_of_no_epoch_names_no_epoch() {
     let mut g = unwelcomed_guard(1);
     let mut c = coordinator();
-    let other = c.stamp(
-        0.0,
-        Welcome {
-            uav: 1,
-            nonce: NONCE + 1,
-        },
-    );
+    let other = c.stamp(0.0, Welcome::to(1, NONCE + 1));
     assert_eq!(verdict(&mut g, &other), Ok(None));
     let mut none = Stamper::new(&fleet(), sender::COORDINATOR).expect("valid");
     let unstamped = welcome(&mut none, 1);
@@ -362,13 +356,7 @@ fn bodies_outside_the_mission_are_invalid() {
         Err(DropReason::Invalid)
     );
     let mut fresh = unwelcomed_guard(0);
-    let bad_welcome = c.stamp(
-        f64::INFINITY,
-        Welcome {
-            uav: 0,
-            nonce: NONCE,
-        },
-    );
+    let bad_welcome = c.stamp(f64::INFINITY, Welcome::to(0, NONCE));
     assert_eq!(verdict(&mut fresh, &bad_welcome), Err(DropReason::Invalid));
     assert!(fresh.epoch().is_none(), "an invalid welcome names no epoch");
 }

@@ -24,7 +24,7 @@ use crate::topic::{self, FleetId, Topic};
 
 /// Version of the wire format and message set. Bumped on every incompatible change;
 /// the codec refuses messages of another version with [`Error::VersionMismatch`].
-pub const PROTOCOL_VERSION: u16 = 4;
+pub const PROTOCOL_VERSION: u16 = 5;
 
 /// A random id that is never 0 (0 means "none yet"): a mission epoch, a hello's
 /// nonce.
@@ -184,6 +184,7 @@ impl Body {
             Body::Telemetry(t) => t.validate(),
             Body::Clock(c) => c.validate(),
             Body::Coverage(c) => c.validate(),
+            Body::Welcome(w) => w.joining.as_ref().map_or(Ok(()), |j| j.validate()),
             _ => Ok(()),
         }
     }
@@ -335,12 +336,77 @@ pub struct AgentHello {
 /// The coordinator's answer to an [`AgentHello`], stamped with the mission's epoch.
 /// An agent takes its mission's epoch from the welcome that repeats its own hello's
 /// nonce and from nothing else: a recorded welcome answers another process.
+///
+/// A mission under way welcomes a process of a UAV it flew with before (restarted, or
+/// given up after a cut link) twice: at once, with the sequence number to go on from,
+/// and once the mission re-admits the UAV at a tick's end, with where it [`Joining`]s.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Welcome {
     /// The UAV whose hello it answers.
     pub uav: UavId,
     /// The nonce of that hello.
     pub nonce: u64,
+    /// The sequence number the agent stamps next, if it is behind: past every number
+    /// an earlier process of the UAV used, so receivers take the new process's
+    /// messages ([`crate::guard`]). 0 in a mission not started yet.
+    pub next_seq: u64,
+    /// The mission re-admits the UAV: where it goes on from.
+    pub joining: Option<Box<Joining>>,
+}
+
+impl Welcome {
+    /// The first answer to a hello of `uav` with `nonce`.
+    pub fn to(uav: UavId, nonce: u64) -> Self {
+        Welcome {
+            uav,
+            nonce,
+            next_seq: 0,
+            joining: None,
+        }
+    }
+}
+
+/// What a UAV re-admitted to a mission under way goes on from: the fleet's view of it
+/// and of the field at the end of the tick before the one it flies first.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Joining {
+    /// The first tick it flies with the fleet again.
+    pub tick: u64,
+    /// Where the UAV was at the end of the last tick it closed (field frame, metres).
+    pub position: Point,
+    /// Its heading there, radians counter-clockwise from +x.
+    pub heading_rad: f64,
+    /// Distance flown since the mission's start, metres.
+    pub distance_m: f64,
+    /// Energy used since the mission's start, joules.
+    pub energy_j: f64,
+    /// The known field G the tick's barrier names (its `field_version`), with every
+    /// obstacle report merged that the barrier names.
+    pub field: FieldMap,
+    /// Per peer, the last obstacle report that field holds (the barrier's reports).
+    pub reports: Vec<(UavId, u64)>,
+}
+
+impl Joining {
+    /// Its figures must be finite (distance and energy not negative) and its field
+    /// map whole.
+    pub fn validate(&self) -> Result<()> {
+        let finite = self.heading_rad.is_finite()
+            && self.distance_m.is_finite()
+            && self.distance_m >= 0.0
+            && self.energy_j.is_finite()
+            && self.energy_j >= 0.0;
+        if !finite {
+            return Err(Error::InvalidMessage {
+                what: "Joining",
+                detail: format!(
+                    "heading {} rad, distance {} m, energy {} J",
+                    self.heading_rad, self.distance_m, self.energy_j
+                ),
+            });
+        }
+        self.field.validate()
+    }
 }
 
 /// Why the coordinator (re)planned.
@@ -1008,6 +1074,11 @@ impl Stamper {
     /// Stamps `epoch` from the next message on (an agent, once it knows the mission's).
     pub fn set_epoch(&mut self, epoch: u64) {
         self.epoch = epoch;
+    }
+
+    /// Stamps `seq` next: a process that goes on from an earlier one's numbers.
+    pub fn set_next_seq(&mut self, seq: u64) {
+        self.next_seq = seq;
     }
 
     /// The epoch stamped (0: none known yet).
