@@ -13,6 +13,12 @@ length of its flight home.
 FREEZE: SIGSTOP, SIGCONT 1.5 s later (past the lease, within the failsafe and the 2 s
 rejoin grace). Per agent: detection, and resumption (SIGCONT -> "coordinator back" in
 its log); the mission's outcome and coverage.
+RESTART, RESTART_LATE: uav-1 gets SIGKILL and a new agent process with its id is
+started at once (within the coordinator's 2 s rejoin grace), or once the coordinator
+has handed its cells to the others. Per trial: detection (signal -> "liveliness
+vanished" in the coordinator's log), re-admission (the new process's start ->
+"re-admitted" in the coordinator's log), the new process's status, the mission's
+outcome and coverage.
 Prints one line per trial and a median / max summary.
 """
 import datetime
@@ -76,6 +82,9 @@ def trial(sig, n, dirname):
     sent = time.time()
     if sig == "FREEZE":
         return freeze(coord, agents, logs, sent, os.path.join(dirname, f"report-{sig}-{n}.json"))
+    if sig.startswith("RESTART"):
+        return restart(sig, coord, agents, logs, sent, dirname, common, ep, log,
+                       os.path.join(dirname, f"report-{sig}-{n}.json"))
     coord.send_signal(getattr(signal, "SIG" + sig))
     exits = [None] * len(agents)
     deadline = time.time() + 60
@@ -102,6 +111,31 @@ def trial(sig, n, dirname):
     return rows
 
 
+def restart(sig, coord, agents, logs, sent, dirname, common, ep, log, report):
+    agents[1].send_signal(signal.SIGKILL)
+    agents[1].wait()
+    wanted = "reassigned the uncovered cells" if sig == "RESTART_LATE" else "liveliness vanished"
+    deadline = time.time() + 60
+    while wanted not in open(logs["coordinator"]).read():
+        if time.time() > deadline:
+            raise SystemExit("the coordinator never saw uav-1 gone")
+        time.sleep(0.005)
+    started = time.time()
+    agents[1] = subprocess.Popen([BIN, "agent", "--id", "1", *common, "--mode", "client",
+                                  "--connect", ep, "--failsafe-s", "2"],
+                                 stdout=subprocess.DEVNULL, stderr=log("uav-1-restarted"),
+                                 cwd=dirname)
+    codes = [a.wait(timeout=300) for a in agents]
+    coord.wait(timeout=60)
+    import json
+    r = json.load(open(report))
+    text = open(logs["coordinator"]).read().splitlines()
+    gone = [stamp(l) - sent for l in text if "liveliness vanished" in l]
+    back = [stamp(l) - started for l in text if re.search(r":\s+re-admitted\s+uav", ANSI.sub("", l))]
+    return (gone[0] if gone else float("nan"), back[0] if back else float("nan"), codes[1],
+            f"{r['outcome']} {r['coverage_fraction']:.3f} collisions {r['collisions']}")
+
+
 def freeze(coord, agents, logs, sent, report):
     coord.send_signal(signal.SIGSTOP)
     time.sleep(1.5)
@@ -125,6 +159,22 @@ def main():
     with tempfile.TemporaryDirectory() as d:
         for sig in SIGNALS:
             det, ex, codes = [], [], []
+            if sig.startswith("RESTART"):
+                det, back, outcomes = [], [], []
+                for n in range(TRIALS):
+                    gone_s, back_s, code, outcome = trial(sig, n, d)
+                    det.append(gone_s)
+                    back.append(back_s)
+                    outcomes.append((code, outcome))
+                    print(f"{sig} trial {n}: uav-1 seen gone +{gone_s:.3f} s, re-admitted "
+                          f"+{back_s:.3f} s after its restart, status {code}; {outcome}",
+                          flush=True)
+                ok = sum(1 for c, o in outcomes if c == 0 and o == "completed 1.000 collisions 0")
+                print(f"{sig}: {TRIALS} trials; completed with coverage 1 and no collision, "
+                      f"the restarted agent's status 0: {ok}/{TRIALS}; seen gone median "
+                      f"{statistics.median(det):.3f} s max {max(det):.3f} s; re-admitted median "
+                      f"{statistics.median(back):.3f} s max {max(back):.3f} s after the restart")
+                continue
             if sig == "FREEZE":
                 det, back, outcomes = [], [], []
                 for n in range(TRIALS):

@@ -296,6 +296,24 @@ pub struct UavFigures {
     pub max_turn_rad: f64,
     /// Its failsafe, step by step, if it lost the coordinator.
     pub failsafe: Vec<FailsafeStep>,
+    /// When the coordinator re-admitted it (a restarted agent, or one given up and
+    /// back), from the coordinator's welcomes back.
+    pub readmitted: Vec<Readmission>,
+}
+
+/// The coordinator re-admitting a UAV to the mission under way.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Readmission {
+    /// The first tick it flew again.
+    pub tick: u64,
+    /// Simulated time of the welcome back, seconds.
+    pub sim_s: f64,
+    /// Wall seconds since the log's first message.
+    pub wall_s: f64,
+    /// Where it went on from, metres.
+    pub position: [f64; 2],
+    /// The field version it went on from.
+    pub field_version: u64,
 }
 
 /// One step of a UAV's failsafe: the first telemetry in a new failsafe state, or the
@@ -702,8 +720,20 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
                 }
             }
             Body::AgentHello(hello) => {
+                // The first hello's: later ones ask to rejoin from elsewhere.
                 if let Some(p) = hello.position {
-                    starts.insert(hello.uav, p);
+                    starts.entry(hello.uav).or_insert(p);
+                }
+            }
+            Body::Welcome(w) => {
+                if let Some(j) = &w.joining {
+                    uavs.entry(w.uav).or_default().readmitted.push(Readmission {
+                        tick: j.tick,
+                        sim_s: h.sim_time_s,
+                        wall_s: h.wall_time_ns as f64,
+                        position: j.position,
+                        field_version: j.field.field_version,
+                    });
                 }
             }
             Body::Plan(p) => {
@@ -788,6 +818,9 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
         u.uav = *id;
         for f in &mut u.failsafe {
             f.wall_s = (f.wall_s - wall0 as f64) / 1e9;
+        }
+        for a in &mut u.readmitted {
+            a.wall_s = (a.wall_s - wall0 as f64) / 1e9;
         }
         if let Some(t) = last_telemetry.get(id) {
             u.final_state = state_name(t.state);
@@ -1122,6 +1155,18 @@ pub fn to_text(r: &Inspection) -> String {
                     f.position[1],
                     f.from_start_m
                         .map_or(String::new(), |d| format!("  {d:.1} m from its start"))
+                );
+            }
+        }
+    }
+    if r.uavs.iter().any(|u| !u.readmitted.is_empty()) {
+        s.push_str("\nre-admitted (a restarted agent, or one given up and back)\n");
+        for u in &r.uavs {
+            for a in &u.readmitted {
+                let _ = writeln!(
+                    s,
+                    "  uav-{:<3} from tick {:<6} sim {:>8.2} s  wall +{:>7.2} s  at ({:.1}, {:.1})  field version {}",
+                    u.uav, a.tick, a.sim_s, a.wall_s, a.position[0], a.position[1], a.field_version
                 );
             }
         }

@@ -1127,6 +1127,7 @@ impl Mission {
                 let plan = self.plan.as_mut().expect("a ticking mission has a plan");
                 let gp = self.refinement.grid();
                 let mine = u as u16;
+                let mut givers = BTreeSet::new();
                 for (i, label) in plan.partition.labels.iter_mut().enumerate() {
                     if self.initial_labels.get(i) == Some(&mine)
                         && *label != mine
@@ -1134,12 +1135,13 @@ impl Mission {
                         && gp.is_free_index(i)
                     {
                         if *label != crate::partition::NO_REGION {
-                            replan.insert(*label as UavId);
+                            givers.insert(*label as UavId);
                         }
                         *label = mine;
                     }
                 }
-                tracing::info!(uav = u, from = ?replan, "a re-admitted UAV takes back its uncovered cells");
+                tracing::info!(uav = u, from = ?givers, "a re-admitted UAV takes back its uncovered cells");
+                replan.extend(givers);
             }
         }
         replan.retain(|u| self.is_alive(*u));

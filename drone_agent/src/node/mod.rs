@@ -570,7 +570,9 @@ impl AgentNode {
             pid,
             host,
             software_version: env!("CARGO_PKG_VERSION").to_string(),
-            position: Some({
+            // A process that finds the mission under way without it does not know
+            // where its UAV is (the coordinator tells it).
+            position: self.late().is_none().then(|| {
                 let p = self.agent.uav().position;
                 [p.x, p.y]
             }),
