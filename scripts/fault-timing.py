@@ -131,7 +131,7 @@ def restart(sig, coord, agents, logs, sent, dirname, common, ep, log, report):
     r = json.load(open(report))
     text = open(logs["coordinator"]).read().splitlines()
     gone = [stamp(l) - sent for l in text if "liveliness vanished" in l]
-    back = [stamp(l) - started for l in text if re.search(r":\s+re-admitted\s+uav", ANSI.sub("", l))]
+    back = [stamp(l) - started for l in text if re.search(r"\sre-admitted\s+uav=", ANSI.sub("", l))]
     return (gone[0] if gone else float("nan"), back[0] if back else float("nan"), codes[1],
             f"{r['outcome']} {r['coverage_fraction']:.3f} collisions {r['collisions']}")
 

@@ -243,11 +243,13 @@ pub struct AgentArgs {
     /// How to join the bus.
     #[command(flatten)]
     pub bus: BusArgs,
-    /// Seconds to wait for the coordinator (and for each tick's inputs).
+    /// Seconds to wait for the coordinator (and for each tick's inputs, and to be
+    /// re-admitted when the mission is under way without this UAV).
     #[arg(long, default_value_t = 60.0)]
     pub wait: f64,
-    /// Failsafe: seconds the agent holds once the coordinator is lost mid-mission
-    /// before it flies back to its start, lands and exits with status 3.
+    /// Failsafe: seconds the agent holds once the coordinator is lost mid-mission (or
+    /// flies on without this UAV and does not re-admit it) before it flies back to
+    /// its start, lands and exits with status 3.
     #[arg(long, default_value_t = 10.0)]
     pub failsafe_s: f64,
     /// The agent's own flight log (MCAP): every message it publishes, kept also when
