@@ -312,6 +312,33 @@ fn read_resume(path: &Path, fleet: &FleetId) -> Result<coordinator::run::Resume>
     })
 }
 
+/// An agent's zenoh mode when `--mode` does not say: a client of the router it
+/// connects to, or a peer when it connects to nothing. zenoh peers do not forward for
+/// each other, so a peer that connects to the coordinator's router without a socket
+/// of its own hears no other agent: its peers' obstacle reports never arrive and the
+/// fleet waits at the first tick barrier that names one. That is refused.
+fn agent_mode(bus: &BusArgs) -> Result<ZenohMode> {
+    let configured = bus.zenoh_config.is_some();
+    match bus.mode {
+        Some(ZenohModeArg::Peer)
+            if !bus.connect.is_empty() && bus.listen.is_empty() && !configured =>
+        {
+            Err(anyhow!(
+                "an agent in zenoh peer mode that connects to {} must also --listen: zenoh \
+                 peers do not forward for each other, so without a socket of its own it hears \
+                 no other agent (their obstacle reports never arrive and the fleet stalls). \
+                 Use --mode client to go through the coordinator's router, or add --listen \
+                 tcp/0.0.0.0:0",
+                bus.connect.join(", ")
+            ))
+        }
+        None if !bus.connect.is_empty() && bus.listen.is_empty() && !configured => {
+            Ok(ZenohMode::Client)
+        }
+        _ => Ok(ZenohMode::Peer),
+    }
+}
+
 /// `agrifleet agent`.
 pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
     let wait = seconds("--wait", args.wait)?.max(MIN_WAIT);
@@ -329,7 +356,11 @@ pub fn agent(args: &AgentArgs) -> Result<ExitCode> {
         kind,
         &fleet,
         &identity,
-        ZenohMode::Peer,
+        match kind {
+            TransportArg::Zenoh => agent_mode(&args.bus)?,
+            // What an agent is, to the iceoryx2 options.
+            _ => ZenohMode::Peer,
+        },
         uavs,
         Some(wait),
     )?;
@@ -987,4 +1018,39 @@ fn watch_progress(
         _bus: bus,
         sim_s: 0.0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bus(mode: Option<ZenohModeArg>, connect: &[&str], listen: &[&str]) -> BusArgs {
+        BusArgs {
+            transport: None,
+            fleet: None,
+            listen: listen.iter().map(|s| s.to_string()).collect(),
+            connect: connect.iter().map(|s| s.to_string()).collect(),
+            mode,
+            zenoh_config: None,
+            lease_ms: None,
+            iceoryx_prefix: None,
+            keys: None,
+        }
+    }
+
+    #[test]
+    fn an_agent_that_connects_is_a_client_and_a_peer_that_cannot_hear_its_peers_is_refused() {
+        let ground = ["tcp/10.0.0.1:7447"];
+        assert_eq!(
+            agent_mode(&bus(None, &ground, &[])).unwrap(),
+            ZenohMode::Client
+        );
+        assert_eq!(agent_mode(&bus(None, &[], &[])).unwrap(), ZenohMode::Peer);
+        let meshed = bus(Some(ZenohModeArg::Peer), &ground, &["tcp/0.0.0.0:0"]);
+        assert_eq!(agent_mode(&meshed).unwrap(), ZenohMode::Peer);
+        let deaf = agent_mode(&bus(Some(ZenohModeArg::Peer), &ground, &[]))
+            .unwrap_err()
+            .to_string();
+        assert!(deaf.contains("must also --listen"), "{deaf}");
+    }
 }
