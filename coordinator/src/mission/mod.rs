@@ -326,6 +326,10 @@ pub struct Mission {
     /// UAVs re-admitted at the end of the last tick: the next clock relays their last
     /// telemetry to the others (they closed no tick since).
     readmitted: BTreeSet<UavId>,
+    /// Every field update published: the tick it closed, its time and the update. A
+    /// straggler gets again those since the last tick it closed (its link may have
+    /// dropped them, and the barrier waits for them).
+    field_updates: Vec<(u64, f64, FieldUpdate)>,
     global_replans: u64,
     collision_distance_m: f64,
     uav_collisions: u64,
@@ -386,6 +390,7 @@ impl Mission {
             reassigned: BTreeSet::new(),
             initial_labels: Vec::new(),
             readmitted: BTreeSet::new(),
+            field_updates: Vec::new(),
             global_replans: 0,
             collision_distance_m,
             uav_collisions: 0,
@@ -680,7 +685,8 @@ impl Mission {
     }
 
     /// Sends again what the open tick's stragglers need to fly and close it: its
-    /// clock (an agent that flew it already answers with what closed it) and each
+    /// clock (an agent that flew it already answers with what closed it), the field
+    /// updates published since the oldest tick a straggler closed, and each
     /// straggler's latest plan. For a link that dropped messages, or a coordinator
     /// frozen past its lease; an agent ignores what it holds already.
     pub fn repeat_for_stragglers(&self, out: &mut impl Outputs) -> Result<(), MissionError> {
@@ -691,6 +697,22 @@ impl Mission {
         }
         if let Some((t0, clock)) = &self.open.clock {
             out.send(*t0, Body::Clock(clock.clone()))?;
+        }
+        let since = stragglers
+            .iter()
+            .map(|u| {
+                self.agents
+                    .get(u)
+                    .and_then(|a| a.last.as_ref())
+                    .and_then(|t| t.step.as_ref())
+                    .map_or(0, |s| s.tick)
+            })
+            .min()
+            .unwrap_or(0);
+        for (tick, sim_s, update) in &self.field_updates {
+            if *tick >= since {
+                out.send(*sim_s, Body::FieldUpdate(update.clone()))?;
+            }
         }
         for u in stragglers {
             if let Some((sim_s, plan)) = self.agents.get(&u).and_then(|a| a.last_plan.as_ref()) {
@@ -906,15 +928,14 @@ impl Mission {
                 .map(|(c, _)| *c)
                 .collect()
         };
-        out.send(
-            self.sim_s,
-            Body::FieldUpdate(FieldUpdate {
-                field_version: self.field_version,
-                added: records::region_of(&cells_where(true)),
-                cleared: records::region_of(&cells_where(false)),
-                merged,
-            }),
-        )?;
+        let update = FieldUpdate {
+            field_version: self.field_version,
+            added: records::region_of(&cells_where(true)),
+            cleared: records::region_of(&cells_where(false)),
+            merged,
+        };
+        out.send(self.sim_s, Body::FieldUpdate(update.clone()))?;
+        self.field_updates.push((self.tick, self.sim_s, update));
         self.refinement
             .update(&self.input.grid)
             .map_err(PlanError::from)?;

@@ -228,6 +228,8 @@ struct Checker {
     compared: u64,
     /// Every plan sent so far: one logged again is a repeat for a straggler.
     plans: Vec<protocol::msg::Plan>,
+    /// Every field update sent so far, the same.
+    field_updates: Vec<protocol::msg::FieldUpdate>,
     /// See [`Rebuilt::unlogged`].
     unlogged: Vec<(f64, Body)>,
 }
@@ -277,6 +279,7 @@ impl Checker {
                     continue;
                 }
                 Body::Plan(p) if self.plans.contains(p) => continue,
+                Body::FieldUpdate(u) if self.field_updates.contains(u) => continue,
                 _ => {}
             }
             theirs.push((e.header.sim_time_s, &e.body));
@@ -307,8 +310,10 @@ impl Checker {
                 });
             }
             self.compared += 1;
-            if let Body::Plan(p) = mine.1 {
-                self.plans.push(p.clone());
+            match mine.1 {
+                Body::Plan(p) => self.plans.push(p.clone()),
+                Body::FieldUpdate(u) => self.field_updates.push(u.clone()),
+                _ => {}
             }
         }
         // The log's end: its last tick's outputs cut short.

@@ -796,3 +796,40 @@ fn a_new_process_of_a_live_uav_closes_its_tick_and_is_readmitted() {
     assert!(welcomes_back(&out).is_empty());
     assert_eq!(m.agents_published(), (2 * 3 + 1) + (2 * 3 + 1) + (2 + 1));
 }
+
+#[test]
+fn a_straggler_gets_again_the_field_updates_since_the_last_tick_it_closed() {
+    let (mut m, _) = started();
+    let mut out = Vec::new();
+    idle_tick(&mut m, &mut out);
+    // Tick 2: uav-0 reports a static obstacle; the update closes the tick.
+    m.begin_tick().expect("stage").expect("live");
+    m.handle(report(0, 5, &[Cell::new(4, 9)], ObstacleMotion::Static));
+    for u in [0, 1] {
+        let seq = (u == 0).then_some(5);
+        m.handle(telemetry(
+            u,
+            2,
+            start_of(&m, u),
+            FlightState::Flying,
+            &[],
+            seq,
+        ));
+    }
+    let mut out = Vec::new();
+    m.end_tick(&mut out, &Inline).expect("end_tick");
+    let update = field_updates(&out)[0].clone();
+    // Tick 3 waits for uav-1, whose link dropped that update.
+    m.begin_tick().expect("stage").expect("live");
+    m.handle(telemetry(
+        0,
+        3,
+        start_of(&m, 0),
+        FlightState::Flying,
+        &[],
+        Some(5),
+    ));
+    let mut again = Vec::new();
+    m.repeat_for_stragglers(&mut again).expect("in a tick");
+    assert_eq!(field_updates(&again), vec![&update]);
+}

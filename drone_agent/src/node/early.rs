@@ -55,7 +55,8 @@ impl Inbox {
             {
                 self.plan = Some(p.clone());
             }
-            Body::FieldUpdate(u) => {
+            // One applied already (sent again for a straggler) is not kept.
+            Body::FieldUpdate(u) if u.field_version > self.field_version_applied => {
                 self.field_updates.insert(u.field_version, u.clone());
             }
             Body::ObstacleReport(r) if r.reporter != me => {
