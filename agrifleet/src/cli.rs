@@ -120,7 +120,8 @@ pub struct BusArgs {
     /// zenoh endpoint to connect to, e.g. `tcp/ground:7447` (repeatable).
     #[arg(long)]
     pub connect: Vec<String>,
-    /// zenoh session mode (default: router for the coordinator, peer for agents).
+    /// zenoh session mode (default: router for the coordinator; for an agent, client
+    /// of the router it connects to, or peer when it connects to nothing).
     #[arg(long, value_enum)]
     pub mode: Option<ZenohModeArg>,
     /// zenoh JSON5 configuration file, applied before the options above (access

@@ -9,6 +9,8 @@
 //! The coordinator or an agent frozen past the lease and continued before the
 //! failsafe: the fleet waits for it, repeats what it missed, and flies the very
 //! mission it would have flown without the fault (the report equals the harness's).
+//! An agent frozen past the coordinator's rejoin grace is given up, and re-admitted
+//! when continued.
 //!
 //! The coordinator killed and started again with `--resume` its log: it rebuilds the
 //! mission from the log, the holding agents send again what the log lacks, and the
@@ -280,6 +282,65 @@ fn a_frozen_coordinator_continued_in_time_finishes_the_same_mission() {
 #[test]
 fn a_frozen_agent_continued_in_time_finishes_the_same_mission() {
     frozen_and_continued(Some(1), "agent-frozen-cont");
+}
+
+/// uav-1 frozen for 4.5 s: past the lease and the coordinator's 2 s rejoin grace, so
+/// it is given up and its cells go to the others. Continued, it finds the fleet
+/// flying on without it, holds and asks to rejoin; re-admitted, it takes back its
+/// uncovered cells and the mission completes with all three.
+#[test]
+fn an_agent_frozen_past_the_grace_is_readmitted_when_continued() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
+    let name = "agent-frozen-readmit";
+    let dir = scratch(name);
+    let fleet = format!("{name}-{}", std::process::id());
+    let (mut coordinator, mut agents) = start_fleet(dir.path(), &fleet);
+    signal(&agents[1], "-STOP");
+    std::thread::sleep(Duration::from_millis(4500));
+    signal(&agents[1], "-CONT");
+    let status = wait_status(&mut coordinator, Duration::from_secs(300));
+    let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
+    let status = status
+        .unwrap_or_else(|| panic!("coordinator did not finish:\n{}", read("coordinator.log")));
+    for (i, a) in agents.iter_mut().enumerate() {
+        let s = wait_status(a, Duration::from_secs(30));
+        assert!(
+            s.is_some_and(|s| s.success()),
+            "uav-{i}: {s:?}\n{}",
+            read(&format!("uav-{i}.log"))
+        );
+    }
+    let coord_log = read("coordinator.log");
+    assert!(status.success(), "{coord_log}");
+    for said in [
+        "agent vanished",
+        "an agent asks to rejoin",
+        "a re-admitted UAV takes back its uncovered cells",
+    ] {
+        assert!(coord_log.contains(said), "{said}:\n{coord_log}");
+    }
+    let uav1 = read("uav-1.log");
+    assert!(
+        uav1.contains("re-admitted: going on from where the fleet knew this UAV"),
+        "{uav1}"
+    );
+    let report = read_report(&dir.path().join("report.json"));
+    assert_eq!(report.outcome, "completed", "{:?}", report.failure);
+    assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
+    assert_eq!(report.collisions, 0);
+    assert!(
+        report.per_uav.iter().all(|u| !u.lost),
+        "{:?}",
+        report.per_uav
+    );
+    // What the tick uav-1 was frozen in named never reached it; nothing else is lost.
+    let (_, missing) = reports_not_applied(dir.path(), "fleet.mcap");
+    assert!(
+        missing
+            .iter()
+            .all(|(_, uav, why)| *uav == 1 && why.contains("lost")),
+        "{missing:?}"
+    );
 }
 
 /// Kills the coordinator `after` flying began, starts a new one with `--resume` its
