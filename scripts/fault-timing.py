@@ -17,8 +17,13 @@ RESTART, RESTART_LATE: uav-1 gets SIGKILL and a new agent process with its id is
 started at once (within the coordinator's 2 s rejoin grace), or once the coordinator
 has handed its cells to the others. Per trial: detection (signal -> "liveliness
 vanished" in the coordinator's log), re-admission (the new process's start ->
-"re-admitted" in the coordinator's log), the new process's status, the mission's
-outcome and coverage.
+"re-admitted" in the coordinator's log), every agent's status (the new process's
+for uav-1), the mission's outcome and coverage.
+AGENT_FREEZE, AGENT_FREEZE_LONG: uav-1 gets SIGSTOP and SIGCONT 1.5 s later (past the
+lease, within the grace: the fleet waits for it) or 4.5 s later (past the grace: it
+is given up and re-admitted once continued). Per trial: detection (signal ->
+"liveliness vanished" in the coordinator's log), recovery (SIGCONT -> "agent back",
+or -> "re-admitted"), the mission's outcome and coverage.
 Prints one line per trial and a median / max summary.
 """
 import datetime
@@ -82,6 +87,9 @@ def trial(sig, n, dirname):
     sent = time.time()
     if sig == "FREEZE":
         return freeze(coord, agents, logs, sent, os.path.join(dirname, f"report-{sig}-{n}.json"))
+    if sig.startswith("AGENT_FREEZE"):
+        return agent_freeze(sig, coord, agents, logs, sent,
+                            os.path.join(dirname, f"report-{sig}-{n}.json"))
     if sig.startswith("RESTART"):
         return restart(sig, coord, agents, logs, sent, dirname, common, ep, log,
                        os.path.join(dirname, f"report-{sig}-{n}.json"))
@@ -111,6 +119,28 @@ def trial(sig, n, dirname):
     return rows
 
 
+def agent_freeze(sig, coord, agents, logs, sent, report):
+    agents[1].send_signal(signal.SIGSTOP)
+    time.sleep(4.5 if sig == "AGENT_FREEZE_LONG" else 1.5)
+    cont = time.time()
+    agents[1].send_signal(signal.SIGCONT)
+    codes = [a.wait(timeout=300) for a in agents]
+    coord.wait(timeout=60)
+    import json
+    r = json.load(open(report))
+    text = open(logs["coordinator"]).read().splitlines()
+    gone = [stamp(l) - sent for l in text if "liveliness vanished" in l]
+    if sig == "AGENT_FREEZE_LONG":
+        back = [stamp(l) - cont for l in text
+                if re.search(r"\sre-admitted\s+uav=", ANSI.sub("", l))]
+    else:
+        back = [stamp(l) - cont for l in text if "agent back" in l]
+    ok = all(c == 0 for c in codes)
+    return (gone[0] if gone else float("nan"), back[0] if back else float("nan"),
+            0 if ok else 1,
+            f"{r['outcome']} {r['coverage_fraction']:.3f} collisions {r['collisions']}")
+
+
 def restart(sig, coord, agents, logs, sent, dirname, common, ep, log, report):
     agents[1].send_signal(signal.SIGKILL)
     agents[1].wait()
@@ -132,7 +162,8 @@ def restart(sig, coord, agents, logs, sent, dirname, common, ep, log, report):
     text = open(logs["coordinator"]).read().splitlines()
     gone = [stamp(l) - sent for l in text if "liveliness vanished" in l]
     back = [stamp(l) - started for l in text if re.search(r"\sre-admitted\s+uav=", ANSI.sub("", l))]
-    return (gone[0] if gone else float("nan"), back[0] if back else float("nan"), codes[1],
+    return (gone[0] if gone else float("nan"), back[0] if back else float("nan"),
+            0 if all(c == 0 for c in codes) else 1,
             f"{r['outcome']} {r['coverage_fraction']:.3f} collisions {r['collisions']}")
 
 
@@ -159,21 +190,22 @@ def main():
     with tempfile.TemporaryDirectory() as d:
         for sig in SIGNALS:
             det, ex, codes = [], [], []
-            if sig.startswith("RESTART"):
+            if sig.startswith("RESTART") or sig.startswith("AGENT_FREEZE"):
                 det, back, outcomes = [], [], []
+                after = "its restart" if sig.startswith("RESTART") else "SIGCONT"
                 for n in range(TRIALS):
                     gone_s, back_s, code, outcome = trial(sig, n, d)
                     det.append(gone_s)
                     back.append(back_s)
                     outcomes.append((code, outcome))
-                    print(f"{sig} trial {n}: uav-1 seen gone +{gone_s:.3f} s, re-admitted "
-                          f"+{back_s:.3f} s after its restart, status {code}; {outcome}",
-                          flush=True)
+                    print(f"{sig} trial {n}: uav-1 seen gone +{gone_s:.3f} s, back (agent back "
+                          f"or re-admitted) +{back_s:.3f} s after {after}, status {code}; "
+                          f"{outcome}", flush=True)
                 ok = sum(1 for c, o in outcomes if c == 0 and o == "completed 1.000 collisions 0")
                 print(f"{sig}: {TRIALS} trials; completed with coverage 1 and no collision, "
-                      f"the restarted agent's status 0: {ok}/{TRIALS}; seen gone median "
-                      f"{statistics.median(det):.3f} s max {max(det):.3f} s; re-admitted median "
-                      f"{statistics.median(back):.3f} s max {max(back):.3f} s after the restart")
+                      f"every agent's status 0: {ok}/{TRIALS}; seen gone median "
+                      f"{statistics.median(det):.3f} s max {max(det):.3f} s; back median "
+                      f"{statistics.median(back):.3f} s max {max(back):.3f} s after {after}")
                 continue
             if sig == "FREEZE":
                 det, back, outcomes = [], [], []

@@ -271,6 +271,43 @@ pub fn reports_not_applied(dir: &Path, log: &str) -> (u64, Vec<(String, u64, Str
     (named, missing)
 }
 
+/// Waits for the coordinator (at most `timeout`), then for each agent (30 s), and
+/// checks that every one exited with status 0; returns the coordinator's process log
+/// (`coordinator.log` in `dir`; agent `i` logs to `uav-<i>.log`).
+pub fn all_finish(
+    dir: &Path,
+    coordinator: &mut Child,
+    agents: &mut [Child],
+    timeout: Duration,
+) -> String {
+    let read = |n: &str| std::fs::read_to_string(dir.join(n)).unwrap_or_default();
+    let status = wait_status(coordinator, timeout);
+    for (i, a) in agents.iter_mut().enumerate() {
+        let s = wait_status(a, Duration::from_secs(30));
+        assert!(
+            s.is_some_and(|s| s.success()),
+            "uav-{i}: {s:?}\n{}",
+            read(&format!("uav-{i}.log"))
+        );
+    }
+    let coord_log = read("coordinator.log");
+    assert!(status.is_some_and(|s| s.success()), "{coord_log}");
+    coord_log
+}
+
+/// Every report a tick barrier of the log `log` (in `dir`) named was applied by every
+/// peer of that tick, but by `uav` those it never got because it never closed the
+/// tick (it was cut off, frozen or killed then).
+pub fn assert_only_lost_by(dir: &Path, log: &str, uav: u64) {
+    let (_, missing) = reports_not_applied(dir, log);
+    assert!(
+        missing
+            .iter()
+            .all(|(_, u, why)| *u == uav && why.contains("lost")),
+        "{missing:?}"
+    );
+}
+
 /// A free TCP port on loopback.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")

@@ -17,8 +17,8 @@
 //! fleet flies the very mission it would have flown without the fault.
 
 use agrifleet_tests::{
-    OrchardFleet, assert_same_mission_as_harness, free_port, read_report, reports_not_applied, run,
-    scratch, wait_status,
+    OrchardFleet, all_finish, assert_only_lost_by, assert_same_mission_as_harness, free_port,
+    read_report, reports_not_applied, run, scratch, wait_status,
 };
 use protocol::log::LogReader;
 use protocol::msg::{Body, FlightState, Telemetry};
@@ -242,20 +242,13 @@ fn frozen_and_continued(agent: Option<usize>, name: &str) {
     signal(frozen, "-STOP");
     std::thread::sleep(Duration::from_millis(1500));
     signal(frozen, "-CONT");
-    let status = wait_status(&mut coordinator, Duration::from_secs(300));
+    let coord_log = all_finish(
+        dir.path(),
+        &mut coordinator,
+        &mut agents,
+        Duration::from_secs(300),
+    );
     let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
-    let status = status
-        .unwrap_or_else(|| panic!("coordinator did not finish:\n{}", read("coordinator.log")));
-    for (i, a) in agents.iter_mut().enumerate() {
-        let s = wait_status(a, Duration::from_secs(30));
-        assert!(
-            s.is_some_and(|s| s.success()),
-            "uav-{i}: {s:?}\n{}",
-            read(&format!("uav-{i}.log"))
-        );
-    }
-    let coord_log = read("coordinator.log");
-    assert!(status.success(), "{coord_log}");
     assert!(coord_log.contains("agent back"), "{coord_log}");
     assert!(
         !coord_log.contains("agent vanished"),
@@ -298,20 +291,13 @@ fn an_agent_frozen_past_the_grace_is_readmitted_when_continued() {
     signal(&agents[1], "-STOP");
     std::thread::sleep(Duration::from_millis(4500));
     signal(&agents[1], "-CONT");
-    let status = wait_status(&mut coordinator, Duration::from_secs(300));
+    let coord_log = all_finish(
+        dir.path(),
+        &mut coordinator,
+        &mut agents,
+        Duration::from_secs(300),
+    );
     let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
-    let status = status
-        .unwrap_or_else(|| panic!("coordinator did not finish:\n{}", read("coordinator.log")));
-    for (i, a) in agents.iter_mut().enumerate() {
-        let s = wait_status(a, Duration::from_secs(30));
-        assert!(
-            s.is_some_and(|s| s.success()),
-            "uav-{i}: {s:?}\n{}",
-            read(&format!("uav-{i}.log"))
-        );
-    }
-    let coord_log = read("coordinator.log");
-    assert!(status.success(), "{coord_log}");
     for said in [
         "agent vanished",
         "an agent asks to rejoin",
@@ -334,13 +320,7 @@ fn an_agent_frozen_past_the_grace_is_readmitted_when_continued() {
         report.per_uav
     );
     // What the tick uav-1 was frozen in named never reached it; nothing else is lost.
-    let (_, missing) = reports_not_applied(dir.path(), "fleet.mcap");
-    assert!(
-        missing
-            .iter()
-            .all(|(_, uav, why)| *uav == 1 && why.contains("lost")),
-        "{missing:?}"
-    );
+    assert_only_lost_by(dir.path(), "fleet.mcap", 1);
 }
 
 /// Kills the coordinator `after` flying began, starts a new one with `--resume` its

@@ -5,8 +5,8 @@
 //! `.ci/run` has): where namespaces cannot be made they fail, saying why.
 
 use agrifleet_tests::{
-    agrifleet_bin, assert_same_mission_as_harness, read_report, reports_not_applied, scratch,
-    wait_status,
+    agrifleet_bin, all_finish, assert_only_lost_by, assert_same_mission_as_harness, read_report,
+    reports_not_applied, scratch, wait_status,
 };
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -277,18 +277,13 @@ fn a_link_cut_and_healed_in_time_changes_nothing() {
     fleet.link(2, false);
     std::thread::sleep(Duration::from_millis(1500));
     fleet.link(2, true);
-    let status = wait_status(&mut fleet.coordinator, Duration::from_secs(300));
+    let coord_log = all_finish(
+        dir.path(),
+        &mut fleet.coordinator,
+        &mut fleet.agents,
+        Duration::from_secs(300),
+    );
     let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
-    for (i, a) in fleet.agents.iter_mut().enumerate() {
-        let s = wait_status(a, Duration::from_secs(30));
-        assert!(
-            s.is_some_and(|s| s.success()),
-            "uav-{i}: {s:?}\n{}",
-            read(&format!("uav-{i}.log"))
-        );
-    }
-    let coord_log = read("coordinator.log");
-    assert!(status.is_some_and(|s| s.success()), "{coord_log}");
     assert!(
         read("uav-1.log").contains("coordinator lost: holding"),
         "{}",
@@ -352,13 +347,7 @@ fn a_drone_cut_off_past_its_failsafe_lands_and_the_others_cover_its_cells() {
         .collect();
     assert_eq!(lost, vec![1]);
     // Every report a barrier named was applied by every peer but the one cut off.
-    let (_, missing) = reports_not_applied(dir.path(), "fleet.mcap");
-    assert!(
-        missing
-            .iter()
-            .all(|(_, uav, why)| *uav == 1 && why.contains("lost")),
-        "{missing:?}"
-    );
+    assert_only_lost_by(dir.path(), "fleet.mcap", 1);
 }
 
 /// uav-1's link cut for 4 s (past the coordinator's 2 s rejoin grace, within the
@@ -375,18 +364,13 @@ fn a_drone_cut_off_past_the_grace_and_healed_is_readmitted() {
     fleet.link(2, false);
     std::thread::sleep(Duration::from_secs(4));
     fleet.link(2, true);
-    let status = wait_status(&mut fleet.coordinator, Duration::from_secs(300));
+    let coord_log = all_finish(
+        dir.path(),
+        &mut fleet.coordinator,
+        &mut fleet.agents,
+        Duration::from_secs(300),
+    );
     let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
-    for (i, a) in fleet.agents.iter_mut().enumerate() {
-        let s = wait_status(a, Duration::from_secs(30));
-        assert!(
-            s.is_some_and(|s| s.success()),
-            "uav-{i}: {s:?}\n{}",
-            read(&format!("uav-{i}.log"))
-        );
-    }
-    let coord_log = read("coordinator.log");
-    assert!(status.is_some_and(|s| s.success()), "{coord_log}");
     for said in [
         "agent vanished",
         "reassigned the uncovered cells",
@@ -416,11 +400,5 @@ fn a_drone_cut_off_past_the_grace_and_healed_is_readmitted() {
     assert!(report.messages_published >= report.messages_logged);
     // Reports named while uav-1 was cut off but not yet given up never reached it
     // (lost with the link); every other report was applied by every peer.
-    let (_, missing) = reports_not_applied(dir.path(), "fleet.mcap");
-    assert!(
-        missing
-            .iter()
-            .all(|(_, uav, why)| *uav == 1 && why.contains("lost")),
-        "{missing:?}"
-    );
+    assert_only_lost_by(dir.path(), "fleet.mcap", 1);
 }
