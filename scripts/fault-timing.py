@@ -26,37 +26,20 @@ is given up and re-admitted once continued). Per trial: detection (signal ->
 or -> "re-admitted"), the mission's outcome and coverage.
 Prints one line per trial and a median / max summary.
 """
-import datetime
 import os
 import re
 import signal
-import socket
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
+from timing_log import ANSI, READMITTED, first_after, free_port, outcome, spread
+
 BIN = os.path.abspath(sys.argv[1])
 TRIALS = int(sys.argv[2]) if len(sys.argv) > 2 else 10
 SIGNALS = sys.argv[3:] or ["KILL", "STOP", "FREEZE"]
 UAVS = 3
-ANSI = re.compile(r"\x1b\[[0-9;]*m")
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def stamp(line):
-    """The UTC timestamp that starts a log line, as Unix seconds."""
-    t = ANSI.sub("", line).split()[0].rstrip("Z")
-    whole, frac = t.split(".")
-    dt = datetime.datetime.strptime(whole, "%Y-%m-%dT%H:%M:%S").replace(
-        tzinfo=datetime.timezone.utc)
-    return dt.timestamp() + float("0." + frac)
 
 
 def trial(sig, n, dirname):
@@ -110,12 +93,11 @@ def trial(sig, n, dirname):
     rows = []
     for i, (code, exit_s) in enumerate(exits):
         text = open(logs[f"uav-{i}"]).read().splitlines()
-        lost = [stamp(l) - sent for l in text if "coordinator lost" in l]
         ret = [l for l in text if "returning to the start" in l]
         landed = [l for l in text if "failsafe: landed" in l]
         sim = lambda l: float(re.search(r"sim_s\S*?=\S*?([0-9.]+)", ANSI.sub("", l)).group(1))
         home_s = sim(landed[0]) - sim(ret[0]) if ret and landed else float("nan")
-        rows.append((code, lost[0] if lost else float("nan"), exit_s, home_s))
+        rows.append((code, first_after(text, "coordinator lost", sent), exit_s, home_s))
     return rows
 
 
@@ -126,19 +108,10 @@ def agent_freeze(sig, coord, agents, logs, sent, report):
     agents[1].send_signal(signal.SIGCONT)
     codes = [a.wait(timeout=300) for a in agents]
     coord.wait(timeout=60)
-    import json
-    r = json.load(open(report))
     text = open(logs["coordinator"]).read().splitlines()
-    gone = [stamp(l) - sent for l in text if "liveliness vanished" in l]
-    if sig == "AGENT_FREEZE_LONG":
-        back = [stamp(l) - cont for l in text
-                if re.search(r"\sre-admitted\s+uav=", ANSI.sub("", l))]
-    else:
-        back = [stamp(l) - cont for l in text if "agent back" in l]
-    ok = all(c == 0 for c in codes)
-    return (gone[0] if gone else float("nan"), back[0] if back else float("nan"),
-            0 if ok else 1,
-            f"{r['outcome']} {r['coverage_fraction']:.3f} collisions {r['collisions']}")
+    back = READMITTED if sig == "AGENT_FREEZE_LONG" else "agent back"
+    return (first_after(text, "liveliness vanished", sent), first_after(text, back, cont),
+            0 if all(c == 0 for c in codes) else 1, outcome(report))
 
 
 def restart(sig, coord, agents, logs, sent, dirname, common, ep, log, report):
@@ -157,14 +130,9 @@ def restart(sig, coord, agents, logs, sent, dirname, common, ep, log, report):
                                  cwd=dirname)
     codes = [a.wait(timeout=300) for a in agents]
     coord.wait(timeout=60)
-    import json
-    r = json.load(open(report))
     text = open(logs["coordinator"]).read().splitlines()
-    gone = [stamp(l) - sent for l in text if "liveliness vanished" in l]
-    back = [stamp(l) - started for l in text if re.search(r"\sre-admitted\s+uav=", ANSI.sub("", l))]
-    return (gone[0] if gone else float("nan"), back[0] if back else float("nan"),
-            0 if all(c == 0 for c in codes) else 1,
-            f"{r['outcome']} {r['coverage_fraction']:.3f} collisions {r['collisions']}")
+    return (first_after(text, "liveliness vanished", sent), first_after(text, READMITTED, started),
+            0 if all(c == 0 for c in codes) else 1, outcome(report))
 
 
 def freeze(coord, agents, logs, sent, report):
@@ -174,15 +142,12 @@ def freeze(coord, agents, logs, sent, report):
     coord.send_signal(signal.SIGCONT)
     codes = [a.wait(timeout=300) for a in agents]
     coord.wait(timeout=60)
-    import json
-    r = json.load(open(report))
+    done = " ".join(outcome(report).split()[:2])
     rows = []
     for i, code in enumerate(codes):
         text = open(logs[f"uav-{i}"]).read().splitlines()
-        lost = [stamp(l) - sent for l in text if "coordinator lost" in l]
-        back = [stamp(l) - cont for l in text if "coordinator back" in l]
-        rows.append((code, lost[0] if lost else float("nan"), back[0] if back else float("nan"),
-                     f"{r['outcome']} {r['coverage_fraction']:.3f}"))
+        rows.append((code, first_after(text, "coordinator lost", sent),
+                     first_after(text, "coordinator back", cont), done))
     return rows
 
 
@@ -203,9 +168,8 @@ def main():
                           f"{outcome}", flush=True)
                 ok = sum(1 for c, o in outcomes if c == 0 and o == "completed 1.000 collisions 0")
                 print(f"{sig}: {TRIALS} trials; completed with coverage 1 and no collision, "
-                      f"every agent's status 0: {ok}/{TRIALS}; seen gone median "
-                      f"{statistics.median(det):.3f} s max {max(det):.3f} s; back median "
-                      f"{statistics.median(back):.3f} s max {max(back):.3f} s after {after}")
+                      f"every agent's status 0: {ok}/{TRIALS}; seen gone {spread(det)}; back "
+                      f"{spread(back)} after {after}")
                 continue
             if sig == "FREEZE":
                 det, back, outcomes = [], [], []
@@ -220,9 +184,8 @@ def main():
                         for i, (c, l, b, o) in enumerate(rows)), flush=True)
                 ok = sum(1 for c, o in outcomes if c == 0 and o == "completed 1.000")
                 print(f"FREEZE: {len(det)} agents over {TRIALS} trials; status 0 and the mission "
-                      f"complete: {ok}/{len(outcomes)}; detection median {statistics.median(det):.3f} s "
-                      f"max {max(det):.3f} s; resumed median {statistics.median(back):.3f} s max "
-                      f"{max(back):.3f} s after SIGCONT")
+                      f"complete: {ok}/{len(outcomes)}; detection {spread(det)}; resumed "
+                      f"{spread(back)} after SIGCONT")
                 continue
             for n in range(TRIALS):
                 rows = trial(sig, n, d)
@@ -234,9 +197,8 @@ def main():
                     f"uav-{i} status {c} lost +{l:.3f} s exit +{e:.3f} s home {h:.1f} s sim"
                     for i, (c, l, e, h) in enumerate(rows)), flush=True)
             print(f"SIG{sig}: {len(det)} agents over {TRIALS} trials; status 3: "
-                  f"{codes.count(3)}/{len(codes)}; detection median {statistics.median(det):.3f} s "
-                  f"max {max(det):.3f} s; exit minus flight home median "
-                  f"{statistics.median(ex):.3f} s max {max(ex):.3f} s")
+                  f"{codes.count(3)}/{len(codes)}; detection {spread(det)}; exit minus flight "
+                  f"home {spread(ex)}")
 
 
 main()

@@ -15,34 +15,22 @@ coordinator's log), recovery (heal -> "agent back", or -> "re-admitted"), every
 process's status, the mission's outcome and coverage.
 Prints one line per trial and a median / max summary. Deletes its namespaces.
 """
-import datetime
-import json
 import os
-import re
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
+from timing_log import READMITTED, first_after, outcome, spread
+
 BIN = os.path.abspath(sys.argv[1])
 TRIALS = int(sys.argv[2]) if len(sys.argv) > 2 else 10
 FAULTS = sys.argv[3:] or ["CUT", "CUT_LONG"]
 DRONES = 3
-ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
 
 def ip(*args):
     subprocess.run(["ip", *args], check=True, capture_output=True)
-
-
-def stamp(line):
-    """The UTC timestamp that starts a log line, as Unix seconds."""
-    t = ANSI.sub("", line).split()[0].rstrip("Z")
-    whole, frac = t.split(".")
-    dt = datetime.datetime.strptime(whole, "%Y-%m-%dT%H:%M:%S").replace(
-        tzinfo=datetime.timezone.utc)
-    return dt.timestamp() + float("0." + frac)
 
 
 def make_hosts(tag):
@@ -106,17 +94,11 @@ def trial(fault, n, dirname):
         ip("-n", names[0], "link", "set", dev, "up")
         codes = [a.wait(timeout=300) for a in agents]
         coord.wait(timeout=60)
-        r = json.load(open(report))
         text = open(logs["coordinator"]).read().splitlines()
-        gone = [stamp(l) - cut for l in text if "liveliness vanished" in l]
-        if fault == "CUT_LONG":
-            back = [stamp(l) - healed for l in text
-                    if re.search(r"\sre-admitted\s+uav=", ANSI.sub("", l))]
-        else:
-            back = [stamp(l) - healed for l in text if "agent back" in l]
+        back = READMITTED if fault == "CUT_LONG" else "agent back"
         ok = all(c == 0 for c in codes) and coord.returncode == 0
-        return (gone[0] if gone else float("nan"), back[0] if back else float("nan"), ok,
-                f"{r['outcome']} {r['coverage_fraction']:.3f} collisions {r['collisions']}")
+        return (first_after(text, "liveliness vanished", cut), first_after(text, back, healed),
+                ok, outcome(report))
     finally:
         for p in procs:
             if p.poll() is None:
@@ -139,9 +121,8 @@ def main():
                       f"+{back_s:.3f} s after the heal, every process status 0: {ok}; {outcome}",
                       flush=True)
             print(f"{fault}: {TRIALS} trials; completed with coverage 1, no collision and every "
-                  f"process exiting 0: {oks}/{TRIALS}; seen gone median {statistics.median(det):.3f} s "
-                  f"max {max(det):.3f} s; back median {statistics.median(back):.3f} s max "
-                  f"{max(back):.3f} s after the heal")
+                  f"process exiting 0: {oks}/{TRIALS}; seen gone {spread(det)}; back "
+                  f"{spread(back)} after the heal")
 
 
 main()

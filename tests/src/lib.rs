@@ -119,6 +119,17 @@ pub struct Report {
     pub per_uav: Vec<UavLine>,
 }
 
+impl Report {
+    /// The UAVs the report says were lost, in id order.
+    pub fn lost(&self) -> Vec<u32> {
+        self.per_uav
+            .iter()
+            .filter(|u| u.lost)
+            .map(|u| u.uav)
+            .collect()
+    }
+}
+
 /// One UAV of the report.
 #[derive(Debug, serde::Deserialize)]
 pub struct UavLine {

@@ -22,8 +22,8 @@ use std::process::Child;
 use std::time::{Duration, Instant};
 
 /// The orchard's coordinator (time factor 15, slow enough that a kill lands
-/// mid-mission) and its three agents, flying for `fly` after they all joined.
-fn fleet_flying<'a>(f: &OrchardFleet<'a>, fly: Duration) -> (Child, Vec<Child>) {
+/// mid-mission) and its three agents; uav-1 SIGKILLed 4 s after they all joined.
+fn uav_1_killed_in_flight(f: &OrchardFleet) -> (Child, Vec<Child>) {
     let mut coordinator = f.coordinator(&[
         "--time-factor",
         "15",
@@ -32,11 +32,13 @@ fn fleet_flying<'a>(f: &OrchardFleet<'a>, fly: Duration) -> (Child, Vec<Child>) 
         "--log",
         "fleet.mcap",
     ]);
-    let agents: Vec<_> = (0..3)
+    let mut agents: Vec<_> = (0..3)
         .map(|id| f.agent(id, &format!("uav-{id}"), &[]))
         .collect();
     f.wait_joined(&mut coordinator, 3);
-    std::thread::sleep(fly);
+    std::thread::sleep(Duration::from_secs(4));
+    agents[1].kill().expect("SIGKILL uav-1");
+    let _ = agents[1].wait();
     (coordinator, agents)
 }
 
@@ -85,19 +87,11 @@ fn killed_agent_is_replaced_and_coverage_completes() {
         fleet: &fleet,
         endpoint: &endpoint,
     };
-    let (mut coordinator, mut agents) = fleet_flying(&f, Duration::from_secs(4));
-    agents[1].kill().expect("SIGKILL uav-1");
-    let _ = agents[1].wait();
+    let (mut coordinator, mut agents) = uav_1_killed_in_flight(&f);
     let (coord_log, report) = completed(dir.path(), &mut coordinator, &mut agents);
     assert!(coord_log.contains("agent vanished"), "{coord_log}");
     assert!(coord_log.contains("reassigned"), "{coord_log}");
-    let lost: Vec<u32> = report
-        .per_uav
-        .iter()
-        .filter(|u| u.lost)
-        .map(|u| u.uav)
-        .collect();
-    assert_eq!(lost, vec![1]);
+    assert_eq!(report.lost(), vec![1]);
 }
 
 /// Kills uav-1 4 s into the flight and starts it again once `restart_when` holds
@@ -116,9 +110,7 @@ fn killed_and_restarted(
         fleet: &fleet,
         endpoint: &endpoint,
     };
-    let (mut coordinator, mut agents) = fleet_flying(&f, Duration::from_secs(4));
-    agents[1].kill().expect("SIGKILL uav-1");
-    let _ = agents[1].wait();
+    let (mut coordinator, mut agents) = uav_1_killed_in_flight(&f);
     let since = Instant::now();
     let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
     while !restart_when(&read("coordinator.log")) {

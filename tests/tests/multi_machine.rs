@@ -227,6 +227,22 @@ impl Fleet {
         std::thread::sleep(more);
     }
 
+    /// Once the fleet flies (3 s after every agent joined), cuts uav-1's link for
+    /// `cut`, heals it, and waits for every process to exit with status 0; returns
+    /// the coordinator's process log.
+    fn cut_and_heal(&mut self, dir: &Path, cut: Duration) -> String {
+        self.flying(dir, Duration::from_secs(3));
+        self.link(2, false);
+        std::thread::sleep(cut);
+        self.link(2, true);
+        all_finish(
+            dir,
+            &mut self.coordinator,
+            &mut self.agents,
+            Duration::from_secs(300),
+        )
+    }
+
     /// Sets the ground station's end of drone `i`'s link (1-based) down or up.
     fn link(&self, i: usize, up: bool) {
         let dev = format!("af{}g{i}", self.tag);
@@ -273,16 +289,7 @@ fn a_link_cut_and_healed_in_time_changes_nothing() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = scratch("netns-heal");
     let mut fleet = Fleet::start(1, dir.path(), "20", &[], false);
-    fleet.flying(dir.path(), Duration::from_secs(3));
-    fleet.link(2, false);
-    std::thread::sleep(Duration::from_millis(1500));
-    fleet.link(2, true);
-    let coord_log = all_finish(
-        dir.path(),
-        &mut fleet.coordinator,
-        &mut fleet.agents,
-        Duration::from_secs(300),
-    );
+    let coord_log = fleet.cut_and_heal(dir.path(), Duration::from_millis(1500));
     let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
     assert!(
         read("uav-1.log").contains("coordinator lost: holding"),
@@ -339,13 +346,7 @@ fn a_drone_cut_off_past_its_failsafe_lands_and_the_others_cover_its_cells() {
     assert_eq!(report.outcome, "completed", "{:?}", report.failure);
     assert!((report.coverage_fraction - 1.0).abs() < 1e-12);
     assert_eq!(report.collisions, 0);
-    let lost: Vec<u32> = report
-        .per_uav
-        .iter()
-        .filter(|u| u.lost)
-        .map(|u| u.uav)
-        .collect();
-    assert_eq!(lost, vec![1]);
+    assert_eq!(report.lost(), vec![1]);
     // Every report a barrier named was applied by every peer but the one cut off.
     assert_only_lost_by(dir.path(), "fleet.mcap", 1);
 }
@@ -360,16 +361,7 @@ fn a_drone_cut_off_past_the_grace_and_healed_is_readmitted() {
     let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = scratch("netns-readmit");
     let mut fleet = Fleet::start(4, dir.path(), "20", &[], false);
-    fleet.flying(dir.path(), Duration::from_secs(3));
-    fleet.link(2, false);
-    std::thread::sleep(Duration::from_secs(4));
-    fleet.link(2, true);
-    let coord_log = all_finish(
-        dir.path(),
-        &mut fleet.coordinator,
-        &mut fleet.agents,
-        Duration::from_secs(300),
-    );
+    let coord_log = fleet.cut_and_heal(dir.path(), Duration::from_secs(4));
     let read = |n: &str| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default();
     for said in [
         "agent vanished",

@@ -794,7 +794,9 @@ impl AgentNode {
         );
         Self::out(&mut self.stamper, wire).send(self.sim_s, t)?;
         self.ticks += 1;
-        self.next_tick += 1;
+        // A welcome back names the tick to go on from; one from the bus at u64::MAX
+        // must not wrap.
+        self.next_tick = self.next_tick.saturating_add(1);
         Ok(())
     }
 
