@@ -26,13 +26,14 @@
 //! Dubins arcs or a lattice detour) without uncovering a cell; what it cannot repair is
 //! counted in [`crate::route::Route::sharp_corners`].
 
+use crate::ega::fitness;
 use crate::ega::fitness::{FuzzyFitness, LowerBounds, RouteMeasures};
 use crate::ega::{
     self, CrossoverSite, EgaParams, EgaRun, Evaluation, GenerationStats, GeneticProblem,
     MutationMode,
 };
 use crate::fuzzy::Membership;
-use crate::region::{RegionMask, mark_capsule};
+use crate::region::{RegionMask, for_each_capsule_cell, mark_capsule};
 use crate::route::{Route, exposure_integral};
 use crate::swath::{Swath, SwathPlan, decompose};
 use crate::transitions::Connector;
@@ -44,13 +45,56 @@ use rand::RngExt;
 use rand::rngs::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
+use std::sync::Arc;
 
 /// A coverage chromosome: swaths in flight order, each with its direction
-/// (`true` = flown from `b` to `a`).
+/// (`true` = flown from `b` to `a`), and the swaths left out because the rest of the
+/// route sees their cells.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct CoverageChromosome {
     /// `(swath index, reversed)` in flight order; a permutation of the swaths.
     pub genes: Vec<(u32, bool)>,
+    /// Per swath index, whether the route skips it (flies from the swath before it
+    /// straight to the one after). Empty: none skipped.
+    #[serde(default)]
+    pub skipped: Vec<bool>,
+}
+
+impl CoverageChromosome {
+    /// The order `genes` with no swath skipped.
+    pub fn ordered(genes: Vec<(u32, bool)>) -> Self {
+        Self {
+            genes,
+            skipped: Vec::new(),
+        }
+    }
+
+    /// Whether swath `s` is skipped.
+    pub fn skips(&self, s: u32) -> bool {
+        self.skipped.get(s as usize).copied().unwrap_or(false)
+    }
+
+    /// How many swaths are skipped.
+    pub fn skipped_count(&self) -> usize {
+        self.skipped.iter().filter(|&&k| k).count()
+    }
+
+    /// The genes flown, in order.
+    pub fn flown(&self) -> impl Iterator<Item = (u32, bool)> + '_ {
+        self.genes.iter().copied().filter(|g| !self.skips(g.0))
+    }
+
+    fn toggle(&mut self, s: u32, n: usize) {
+        if self.skipped.len() != n {
+            self.skipped = vec![false; n];
+        }
+        if let Some(k) = self.skipped.get_mut(s as usize) {
+            *k = !*k;
+        }
+        if !self.skipped.iter().any(|&k| k) {
+            self.skipped.clear();
+        }
+    }
 }
 
 /// Coverage parameters. Defaults in brackets.
@@ -74,6 +118,15 @@ pub struct CoverageParams {
     pub exact_transition_widths: f64,
     /// Detour factor of estimated transitions \[1.3\].
     pub far_detour_factor: f64,
+    /// Put the boustrophedon order into the initial population \[false\]; `false`
+    /// leaves it to the random walks (and any warm start), the EGA unhelped.
+    pub seed_boustrophedon: bool,
+    /// Let mutation skip a swath (no longer than the searched transitions) whose cells
+    /// the rest of the route may see; the area and interest terms then judge the
+    /// skip \[false\]. Off in the fleet's planner for now: a skip the flown route does
+    /// not honour is taken back after the GA, and the order so restored can keep a
+    /// corner the turn repair cannot make legal (seen on the synthetic scale farm).
+    pub skip_swaths: bool,
 }
 
 impl Default for CoverageParams {
@@ -86,6 +139,8 @@ impl Default for CoverageParams {
             walk_choices: 3,
             exact_transition_widths: 8.0,
             far_detour_factor: 1.3,
+            seed_boustrophedon: false,
+            skip_swaths: false,
         }
     }
 }
@@ -109,6 +164,84 @@ pub struct CoverageSetup<'a> {
     pub uncertainty: Option<&'a [f32]>,
 }
 
+/// What the swaths see, for the covered fractions of eq. 3.5 and 3.3.
+struct Footprints {
+    /// Per swath, the region cells (bounding-box indices) within half a swath of it.
+    cells: Vec<Vec<u32>>,
+    /// Per bounding-box index, how many swaths see the cell.
+    seen_by: Vec<u16>,
+    /// Per bounding-box index, the interest above the plain weight 1 (`None`: no cell
+    /// has any).
+    excess: Option<Vec<f32>>,
+    /// Region cells some swath sees.
+    seen: usize,
+    /// Their excess interest.
+    seen_excess: f64,
+    /// Excess interest of the whole region.
+    total_excess: f64,
+}
+
+impl Footprints {
+    fn new(setup: &CoverageSetup<'_>, swaths: &[Swath], width: f64) -> Self {
+        let (gp, region) = (setup.gp, setup.region);
+        let (x0, y0, w, h) = region.bbox();
+        let mut seen_by = vec![0u16; w as usize * h as usize];
+        let cells: Vec<Vec<u32>> = swaths
+            .iter()
+            .map(|sw| {
+                let mut v = Vec::new();
+                for_each_capsule_cell(gp, region, sw.a, sw.b, width / 2.0, |i| v.push(i as u32));
+                v.sort_unstable();
+                v.dedup();
+                for &i in &v {
+                    seen_by[i as usize] = seen_by[i as usize].saturating_add(1);
+                }
+                v
+            })
+            .collect();
+        let excess: Option<Vec<f32>> = match &gp.layers.interest {
+            field_model::grid::Layer::Uniform(_) => None,
+            field_model::grid::Layer::Dense(_) => {
+                let mut ex = vec![0.0f32; seen_by.len()];
+                let mut any = false;
+                for dy in 0..h {
+                    for dx in 0..w {
+                        let (x, y) = (x0 + dx, y0 + dy);
+                        if !region.contains_xy(x as i64, y as i64) {
+                            continue;
+                        }
+                        let v = gp.layers.interest.get(gp.index(Cell::new(x, y))) - 1.0;
+                        if v > 0.0 && v.is_finite() {
+                            ex[dy as usize * w as usize + dx as usize] = v;
+                            any = true;
+                        }
+                    }
+                }
+                any.then_some(ex)
+            }
+        };
+        let seen = seen_by.iter().filter(|&&k| k > 0).count();
+        let (seen_excess, total_excess) = excess.as_ref().map_or((0.0, 0.0), |ex| {
+            let total = ex.iter().map(|&v| v as f64).sum();
+            let seen = ex
+                .iter()
+                .zip(&seen_by)
+                .filter(|(_, k)| **k > 0)
+                .map(|(&v, _)| v as f64)
+                .sum();
+            (seen, total)
+        });
+        Self {
+            cells,
+            seen_by,
+            excess,
+            seen,
+            seen_excess,
+            total_excess,
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct TransitionCost {
     length_m: f64,
@@ -128,6 +261,10 @@ pub struct CoverageProblem<'a> {
     swath_exposure: Vec<f64>,
     connector: Connector<'a>,
     cache: RefCell<Vec<Option<TransitionCost>>>,
+    /// Searched transition polylines, by the same index as `cache` (estimated ones
+    /// have none and are taken to see nothing).
+    paths: RefCell<Vec<Option<Arc<[Point]>>>>,
+    footprints: Footprints,
     /// Nearest swath ends (endpoint ids) of each endpoint id (and of the start, last).
     neighbours: Vec<Vec<u32>>,
     bounds: LowerBounds,
@@ -167,6 +304,8 @@ impl<'a> CoverageProblem<'a> {
             swath_exposure,
             connector: Connector::new(setup.gp),
             cache: RefCell::new(vec![None; (2 * n + 1) * (2 * n).max(1)]),
+            paths: RefCell::new(vec![None; (2 * n + 1) * (2 * n).max(1)]),
+            footprints: Footprints::new(&setup, &plan.swaths, params.swath_width_m),
             neighbours: Vec::new(),
             bounds,
         };
@@ -253,27 +392,29 @@ impl<'a> CoverageProblem<'a> {
         if let Some(t) = self.cache.borrow()[idx] {
             return t;
         }
-        let t = self.compute_transition(from, to);
+        let (t, path) = self.compute_transition(from, to);
         self.cache.borrow_mut()[idx] = Some(t);
+        self.paths.borrow_mut()[idx] = path;
         t
     }
 
-    fn compute_transition(&self, from: u32, to: u32) -> TransitionCost {
+    fn compute_transition(&self, from: u32, to: u32) -> (TransitionCost, Option<Arc<[Point]>>) {
         let (p, q) = (self.point(from), self.point(to));
         let max_search = self.params.exact_transition_widths * self.params.swath_width_m;
         let path = match self.connector.connect_near(p, q, max_search) {
             Ok(Some(path)) => path,
             Ok(None) => {
-                return TransitionCost {
+                let t = TransitionCost {
                     reachable: false,
                     ..Default::default()
                 };
+                return (t, None);
             }
             Err(()) => {
                 // Far and blocked: estimated, not searched (the route is built exactly).
                 let l = (q - p).norm() * self.params.far_detour_factor;
                 let e = self.setup.energy;
-                return TransitionCost {
+                let t = TransitionCost {
                     length_m: l,
                     energy_j: l * e.cruise_j_per_m
                         + 2.0 * e.turn_cost_j(std::f64::consts::FRAC_PI_2),
@@ -281,6 +422,7 @@ impl<'a> CoverageProblem<'a> {
                     sharp: 0,
                     reachable: true,
                 };
+                return (t, None);
             }
         };
         let e = self.setup.energy;
@@ -324,14 +466,14 @@ impl<'a> CoverageProblem<'a> {
             local.push(path[path.len() - 1] + h * l.max(1e-6));
         }
         t.sharp = self.setup.turn.violations(&local).len() as u32;
-        t
+        (t, Some(path.into()))
     }
 
     /// The full route polyline of a chromosome, the UAV's position first.
     pub fn route_points(&self, c: &CoverageChromosome) -> Vec<Point> {
         let mut pts = vec![self.setup.start];
         let mut from = self.start_id();
-        for &g in &c.genes {
+        for g in c.flown() {
             let to = self.entry(g);
             match self.connection(from, to) {
                 Some(p) => pts.extend_from_slice(&p[1..]),
@@ -343,16 +485,15 @@ impl<'a> CoverageProblem<'a> {
         pts
     }
 
-    fn measures(&self, c: &CoverageChromosome) -> (RouteMeasures, bool) {
-        let mut m = RouteMeasures {
-            covered_fraction: 1.0,
-            ..Default::default()
-        };
+    /// What eq. 3.5 and 3.6 read of `c` (length, energy, covered fractions, exposure,
+    /// sharp corners as violation), and whether every transition is reachable.
+    pub fn measures(&self, c: &CoverageChromosome) -> (RouteMeasures, bool) {
+        let mut m = RouteMeasures::default();
         let mut from = self.start_id();
         let mut reachable = true;
         let mut exposure = 0.0;
         let mut sharp = 0u32;
-        for &g in &c.genes {
+        for g in c.flown() {
             let t = self.transition(from, self.entry(g));
             reachable &= t.reachable;
             m.length_m += t.length_m + self.swath_len[g.0 as usize];
@@ -361,17 +502,125 @@ impl<'a> CoverageProblem<'a> {
             sharp += t.sharp;
             from = self.exit(g);
         }
-        m.exposure = if m.length_m > 0.0 {
-            exposure / m.length_m
-        } else {
-            0.0
-        };
+        m.exposure = fitness::exposure(exposure, &self.bounds);
+        let (lost, lost_excess) = self.unseen(c);
+        let fp = &self.footprints;
+        m.covered_fraction = (fp.seen - lost) as f64 / (self.setup.region.len().max(1)) as f64;
+        m.interest_fraction = fp
+            .excess
+            .as_ref()
+            .map(|_| ((fp.seen_excess - lost_excess) / fp.total_excess.max(1e-12)).clamp(0.0, 1.0));
         m.violation = sharp as f64 * self.params.sharp_corner_penalty
             / self.setup.fitness.violation_penalty.max(1e-12);
         if !reachable {
             m.violation += 10.0;
         }
         (m, reachable)
+    }
+
+    /// Cells (and their excess interest) some swath sees but `c`'s route does not: the
+    /// cells of its skipped swaths that no flown swath sees and no searched transition
+    /// of the route passes within half a swath of.
+    fn unseen(&self, c: &CoverageChromosome) -> (usize, f64) {
+        if c.skipped.is_empty() {
+            return (0, 0.0);
+        }
+        let fp = &self.footprints;
+        let mut cand: Vec<u32> = c
+            .skipped
+            .iter()
+            .enumerate()
+            .filter(|(_, k)| **k)
+            .flat_map(|(s, _)| fp.cells[s].iter().copied())
+            .collect();
+        cand.sort_unstable();
+        // A cell is unseen when every swath that sees it is skipped.
+        let mut unseen: Vec<u32> = Vec::new();
+        for run in cand.chunk_by(|a, b| a == b) {
+            if run.len() >= fp.seen_by[run[0] as usize] as usize {
+                unseen.push(run[0]);
+            }
+        }
+        if unseen.is_empty() {
+            return (0, 0.0);
+        }
+        let (x0, y0, w, _) = self.setup.region.bbox();
+        let s = self.setup.gp.cell_size();
+        let centre = |i: u32| {
+            let (dx, dy) = (i % w, i / w);
+            Point::new(
+                (x0 + dx) as f64 * s + 0.5 * s,
+                (y0 + dy) as f64 * s + 0.5 * s,
+            )
+        };
+        let pts: Vec<Point> = unseen.iter().map(|&i| centre(i)).collect();
+        let (lo, hi) = pts.iter().fold(
+            (
+                Point::new(f64::MAX, f64::MAX),
+                Point::new(f64::MIN, f64::MIN),
+            ),
+            |(lo, hi), p| {
+                (
+                    Point::new(lo.x.min(p.x), lo.y.min(p.y)),
+                    Point::new(hi.x.max(p.x), hi.y.max(p.y)),
+                )
+            },
+        );
+        let r = self.params.swath_width_m / 2.0;
+        let r2 = r * r * (1.0 + 1e-9) + 1e-12;
+        let mut seen = vec![false; pts.len()];
+        let paths = self.paths.borrow();
+        let mut from = self.start_id();
+        for g in c.flown() {
+            let to = self.entry(g);
+            let idx = from as usize * (2 * self.n()) + to as usize;
+            from = self.exit(g);
+            let Some(path) = &paths[idx] else { continue };
+            for seg in path.windows(2) {
+                let (a, b) = (seg[0], seg[1]);
+                if a.x.max(b.x) + r < lo.x
+                    || a.x.min(b.x) - r > hi.x
+                    || a.y.max(b.y) + r < lo.y
+                    || a.y.min(b.y) - r > hi.y
+                {
+                    continue;
+                }
+                let ab = b - a;
+                let len2 = ab.norm_squared();
+                for (k, p) in pts.iter().enumerate() {
+                    if seen[k] {
+                        continue;
+                    }
+                    let t = if len2 > 0.0 {
+                        ((p - a).dot(&ab) / len2).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
+                    if (p - (a + ab * t)).norm_squared() <= r2 {
+                        seen[k] = true;
+                    }
+                }
+            }
+        }
+        let mut lost = 0;
+        let mut lost_excess = 0.0;
+        for (k, &i) in unseen.iter().enumerate() {
+            if !seen[k] {
+                lost += 1;
+                if let Some(ex) = &fp.excess {
+                    lost_excess += ex[i as usize] as f64;
+                }
+            }
+        }
+        (lost, lost_excess)
+    }
+
+    /// Whether mutation may skip swath `s`: only a swath no longer than the searched
+    /// transitions (`exact_transition_widths` swath widths) can have its cells seen by
+    /// one; a skip of a longer one would only cost evaluations.
+    fn droppable(&self, s: u32) -> bool {
+        self.swath_len[s as usize]
+            <= self.params.exact_transition_widths * self.params.swath_width_m
     }
 
     fn positions(&self, c: &CoverageChromosome) -> Vec<usize> {
@@ -406,7 +655,18 @@ impl<'a> CoverageProblem<'a> {
                 genes.push(g);
             }
         }
-        CoverageChromosome { genes }
+        // Each swath keeps whether it is skipped from the parent whose genes it came
+        // from.
+        let skipped = if p.skipped.is_empty() && q.skipped.is_empty() {
+            Vec::new()
+        } else {
+            let mut k = vec![false; n];
+            for (j, g) in genes.iter().enumerate() {
+                k[g.0 as usize] = if j <= i { p.skips(g.0) } else { q.skips(g.0) };
+            }
+            if k.iter().any(|&x| x) { k } else { Vec::new() }
+        };
+        CoverageChromosome { genes, skipped }
     }
 
     /// A boustrophedon order of the swaths (line order, alternating directions,
@@ -451,7 +711,7 @@ impl<'a> CoverageProblem<'a> {
             genes.push((s as u32, rev));
             cur = if rev { sw.a } else { sw.b };
         }
-        CoverageChromosome { genes }
+        CoverageChromosome::ordered(genes)
     }
 
     fn reverse_segment(genes: &mut [(u32, bool)], lo: usize, hi: usize) {
@@ -493,7 +753,7 @@ impl GeneticProblem for CoverageProblem<'_> {
             genes.push((s, pick.2));
             cur = if pick.2 { sw.a } else { sw.b };
         }
-        Some(CoverageChromosome { genes })
+        Some(CoverageChromosome::ordered(genes))
     }
 
     fn evaluate(&self, c: &CoverageChromosome) -> Evaluation {
@@ -584,6 +844,10 @@ impl GeneticProblem for CoverageProblem<'_> {
         c.genes
             .iter()
             .map(|&g| {
+                if c.skips(g.0) {
+                    // A skipped swath may be taken back.
+                    return 0.9;
+                }
                 let t = self.transition(from, self.entry(g));
                 from = self.exit(g);
                 let e = mu.degree(t.length_m);
@@ -606,9 +870,17 @@ impl GeneticProblem for CoverageProblem<'_> {
         let n = self.n();
         let mut genes = c.genes.clone();
         if n == 0 || k >= n {
-            return CoverageChromosome { genes };
+            return c.clone();
         }
-        let op = rng.random_range(0..10u32);
+        // Operator 10, a skip, exists only where skips are allowed, so that without
+        // them the draws are the ones before skips existed.
+        let op = rng.random_range(0..if self.params.skip_swaths { 11u32 } else { 10 });
+        if op == 10 && self.params.skip_swaths && self.droppable(genes[k].0) {
+            // Skip gene k's swath, or fly it again.
+            let mut out = c.clone();
+            out.toggle(genes[k].0, n);
+            return out;
+        }
         match mode {
             MutationMode::Uniform => {
                 let m = rng.random_range(0..n);
@@ -675,12 +947,18 @@ impl GeneticProblem for CoverageProblem<'_> {
                 }
             }
         }
-        CoverageChromosome { genes }
+        CoverageChromosome {
+            genes,
+            skipped: c.skipped.clone(),
+        }
     }
 
     fn is_valid(&self, c: &CoverageChromosome) -> bool {
         let n = self.n();
-        if c.genes.len() != n {
+        if c.genes.len() != n || !(c.skipped.is_empty() || c.skipped.len() == n) {
+            return false;
+        }
+        if n > 0 && c.skipped_count() == n {
             return false;
         }
         let mut seen = vec![false; n];
@@ -703,6 +981,8 @@ pub struct CoveragePlan {
     pub swaths: Vec<Swath>,
     /// Sweep angle, radians.
     pub sweep_angle_rad: f64,
+    /// Swaths the route does not fly because the rest of it sees their cells.
+    pub skipped_swaths: usize,
     /// The best chromosome (for warm starts).
     pub chromosome: CoverageChromosome,
     /// Region cells within half a swath of the route, row-major.
@@ -764,17 +1044,23 @@ pub fn plan_coverage_with_swaths(
         return None;
     }
     let problem = CoverageProblem::new(setup, params, plan);
-    let seeds: Vec<CoverageChromosome> = warm_start.into_iter().collect();
+    let boustro = problem.boustrophedon();
+    // The boustrophedon order joins the population: the GA starts from the
+    // deterministic construction, not only from random walks.
+    let seeds: Vec<CoverageChromosome> = warm_start
+        .into_iter()
+        .chain(params.seed_boustrophedon.then(|| boustro.clone()))
+        .collect();
     let run: EgaRun<CoverageChromosome> =
         ega::run(&problem, ega_params, seed, seeds, on_generation)?;
-    let boustro = problem.boustrophedon();
     let b_eval = problem.evaluate(&boustro);
-    let flown = problem.flown(&run.best);
+    let (best, flown) = problem.flown_seeing_all(run.best);
     Some(CoveragePlan {
         route: flown.route,
         swaths: plan.swaths.clone(),
         sweep_angle_rad: plan.angle_rad,
-        chromosome: run.best,
+        skipped_swaths: best.skipped_count(),
+        chromosome: best,
         covered_cells: flown.covered_cells,
         region_cells: setup.region.len(),
         lower_bound_m: problem.bounds().length_m,
@@ -823,6 +1109,47 @@ impl CoverageProblem<'_> {
             route,
             covered_cells,
             turn_repairs: repair.repaired,
+        }
+    }
+
+    /// [`Self::flown`] of `c`, after flying again every skipped swath with a cell the
+    /// flown route does not see (turn repair can move a transition off it). The route
+    /// then sees every cell some swath sees. Skips are kept only where the flown route
+    /// comes out shorter than the same order with every swath, and with no more
+    /// corners the turn repair could not make legal.
+    pub fn flown_seeing_all(&self, mut c: CoverageChromosome) -> (CoverageChromosome, FlownOrder) {
+        if c.skipped.is_empty() {
+            let flown = self.flown(&c);
+            return (c, flown);
+        }
+        let all = CoverageChromosome::ordered(c.genes.clone());
+        let all_flown = self.flown(&all);
+        loop {
+            if c.skipped.is_empty() {
+                return (all, all_flown);
+            }
+            let flown = self.flown(&c);
+            let (x0, y0, w, _) = self.setup.region.bbox();
+            let mut seen = vec![false; self.footprints.seen_by.len()];
+            for cell in &flown.covered_cells {
+                seen[(cell.y - y0) as usize * w as usize + (cell.x - x0) as usize] = true;
+            }
+            let missing: Vec<u32> = (0..self.n() as u32)
+                .filter(|&s| c.skips(s))
+                .filter(|&s| {
+                    self.footprints.cells[s as usize]
+                        .iter()
+                        .any(|&i| !seen[i as usize])
+                })
+                .collect();
+            if missing.is_empty() {
+                let better = flown.route.length_m < all_flown.route.length_m
+                    && flown.route.sharp_corners <= all_flown.route.sharp_corners;
+                return if better { (c, flown) } else { (all, all_flown) };
+            }
+            for s in missing {
+                c.toggle(s, self.n());
+            }
         }
     }
 }
@@ -921,7 +1248,5 @@ pub fn warm_start_order(
         })
         .collect();
     keyed.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
-    CoverageChromosome {
-        genes: keyed.into_iter().map(|k| (k.2, k.3)).collect(),
-    }
+    CoverageChromosome::ordered(keyed.into_iter().map(|k| (k.2, k.3)).collect())
 }

@@ -15,7 +15,7 @@
 //! | `planner.ega.sweep_angles` (n) | `coverage.candidate_angles` = `k pi / n`, k < n |
 //! | `fleet.safety_margin_m` | `point_to_point.safety_margin_m` |
 //! | `planner.ega.population`, `max_generations`, `crossover_prob`, `mutation_prob`, `convergence_epsilon`, `convergence_generations`, `mutation_threshold`, `elitism` | `ega` (PopSize, MaxGen, P_c, P_m, epsilon and K of eq. 3.9, theta of 3.4.5, elite) |
-//! | `planner.ega.weights`, `uncertainty_alpha` | `fitness` (w1, w2, w3 of eq. 3.5, alpha of eq. 3.6) |
+//! | `planner.ega.weights`, `uncertainty_alpha` | `fitness` (w1, w2, w3 of eq. 3.5, w4 of eq. 3.3's interest term, alpha of eq. 3.6) |
 //! | `planner.partition.max_iterations`, `imbalance_tolerance` | `partition` |
 //! | known equipment routes, known obstructions and crops that block later in the mission | `uncertainty` (omega of eq. 3.6) |
 //! | `seed` | `seed` |
@@ -24,7 +24,8 @@
 //! Not mapped, because global planning does not depend on them: the ID* parameters,
 //! sensor radius, battery, altitude, time factor, transport and the hidden obstacles
 //! and unknown events (the coordinator does not know them). Interest zones stay in the
-//! grid's interest layer; partition work counts cells (flight work is area), see
+//! grid's interest layer, which the coverage fitness reads (w4); partition work counts
+//! cells (flight work is area), see
 //! [`crate::partition::PartitionParams::weight_by_interest`].
 
 use crate::error::PlanError;
@@ -107,6 +108,7 @@ impl FleetPlanInput {
         input.fitness.w_length = ega_cfg.weights.length;
         input.fitness.w_energy = ega_cfg.weights.energy;
         input.fitness.w_area = ega_cfg.weights.area;
+        input.fitness.w_interest = ega_cfg.weights.interest;
         input.fitness.alpha = ega_cfg.uncertainty_alpha;
         input.partition.max_iterations = planner.partition.max_iterations;
         input.partition.target_imbalance = planner.partition.imbalance_tolerance;

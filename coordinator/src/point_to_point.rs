@@ -32,7 +32,7 @@
 //! targeted mutations straighten a waypoint toward its neighbours' chord, push it off
 //! an obstacle, delete it or split a leg.
 
-use crate::ega::fitness::{FuzzyFitness, LowerBounds, RouteMeasures};
+use crate::ega::fitness::{self, FuzzyFitness, LowerBounds, RouteMeasures};
 use crate::ega::population::RandomWalker;
 use crate::ega::{
     self, CrossoverSite, EgaParams, Evaluation, GenerationStats, GeneticProblem, MutationMode,
@@ -165,6 +165,7 @@ impl<'a> PointToPointProblem<'a> {
             // Legs at the most favourable heading, no turns, no climbs.
             energy_j: l * e.cruise_j_per_m * e.min_wind_factor(),
             covered_fraction: 1.0,
+            interest_fraction: None,
             exposure: 0.0,
             violation: 0.0,
         };
@@ -414,11 +415,7 @@ impl GeneticProblem for PointToPointProblem<'_> {
             exposure += exposure_integral(self.setup.g, self.setup.uncertainty, w[0], w[1]);
         }
         m.energy_j = self.setup.energy.path_j(&d.points, None);
-        m.exposure = if m.length_m > 0.0 {
-            exposure / m.length_m
-        } else {
-            0.0
-        };
+        m.exposure = fitness::exposure(exposure, &self.bounds);
         m.violation = d.blocked as f64 * 0.1 + d.misfit * 0.05;
         let feasible = d.blocked == 0 && d.misfit == 0.0;
         let dtt = if feasible {

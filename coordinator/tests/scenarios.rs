@@ -46,7 +46,7 @@ fn from_scenario_maps_every_planning_key() {
     assert_eq!(input.ega.population_size, 50);
     assert_eq!(input.ega.max_generations, 150);
     assert_eq!(input.ega.crossover_probability, 0.8);
-    assert_eq!(input.ega.mutation_probability, 0.1);
+    assert_eq!(input.ega.mutation_probability, 0.3);
     assert_eq!(input.ega.epsilon, 1e-4);
     assert_eq!(input.ega.stall_generations, 15);
     assert_eq!(input.ega.mutation_threshold, 0.6);

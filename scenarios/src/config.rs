@@ -197,7 +197,8 @@ pub struct PlannerConfig {
     pub partition: PartitionConfig,
 }
 
-/// Weights of the fuzzy fitness (eq. 3.5): `w1 mu_length + w2 mu_energy + w3 mu_area`.
+/// Weights of the fuzzy fitness (eq. 3.5 with eq. 3.3's interest term):
+/// `w1 mu_length + w2 mu_energy + w3 mu_area + w4 mu_interest`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FitnessWeights {
@@ -207,6 +208,9 @@ pub struct FitnessWeights {
     pub energy: f64,
     /// w3, weight of the covered-area membership. Default 0.3.
     pub area: f64,
+    /// w4, weight of the covered share of the interest zones' weight (eq. 3.3's C).
+    /// Default 0.2.
+    pub interest: f64,
 }
 
 impl Default for FitnessWeights {
@@ -215,6 +219,7 @@ impl Default for FitnessWeights {
             length: 0.4,
             energy: 0.3,
             area: 0.3,
+            interest: 0.2,
         }
     }
 }
@@ -230,7 +235,7 @@ pub struct EgaConfig {
     /// P_c: initial crossover probability in [0, 1] (the fuzzy controller adapts it).
     /// Default 0.8.
     pub crossover_prob: f64,
-    /// P_m: initial mutation probability in [0, 1]. Default 0.1.
+    /// P_m: initial mutation probability in [0, 1] (the fuzzy controller adapts it). Default 0.3.
     pub mutation_prob: f64,
     /// epsilon of eq. 3.9: the best quality changing by less than this counts as
     /// converged. Default 1e-4.
@@ -258,7 +263,7 @@ impl Default for EgaConfig {
             population: 60,
             max_generations: 200,
             crossover_prob: 0.8,
-            mutation_prob: 0.1,
+            mutation_prob: 0.3,
             convergence_epsilon: 1e-4,
             convergence_generations: 15,
             mutation_threshold: 0.6,

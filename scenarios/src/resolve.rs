@@ -1061,7 +1061,8 @@ fn resolve_ega(src: &Source<'_>, e: &EgaConfig) -> Result<EgaConfig, ScenarioErr
     non_negative(src, &format!("{p}.weights.length"), w.length)?;
     non_negative(src, &format!("{p}.weights.energy"), w.energy)?;
     non_negative(src, &format!("{p}.weights.area"), w.area)?;
-    if w.length + w.energy + w.area <= 0.0 {
+    non_negative(src, &format!("{p}.weights.interest"), w.interest)?;
+    if w.length + w.energy + w.area + w.interest <= 0.0 {
         return Err(src.invalid(
             format!("{p}.weights"),
             "at least one fitness weight must be positive",

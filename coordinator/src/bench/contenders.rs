@@ -9,7 +9,11 @@
 //! - **plain GA**: the same call with [`EgaParams::plain`] (tournament selection,
 //!   uniform operators, fixed P_c and P_m);
 //! - **boustrophedon**: [`plan_boustrophedon`], the order the EGA reports as its
-//!   baseline (swaths in line order, alternating), with no GA at all.
+//!   baseline (swaths in line order, alternating), with no GA at all;
+//! - **EGA seeded, skipping**: the EGA with the boustrophedon order in its initial
+//!   population and swath skipping allowed (`CoverageParams::seed_boustrophedon`,
+//!   `skip_swaths`, both off in the fleet's planner): the helped row, beside the
+//!   unhelped EGA of the first column.
 //!
 //! [`plan_fleet`]: crate::fleet::plan_fleet
 //! [`EgaParams::plain`]: crate::ega::EgaParams::plain
@@ -30,11 +34,18 @@ pub enum Contender {
     PlainGa,
     /// The boustrophedon order, no GA.
     Boustrophedon,
+    /// The EGA seeded with the boustrophedon order, skipping swaths.
+    EgaSeededSkipping,
 }
 
 impl Contender {
-    /// All three, in table order.
-    pub const ALL: [Contender; 3] = [Contender::Ega, Contender::PlainGa, Contender::Boustrophedon];
+    /// All four, in table order.
+    pub const ALL: [Contender; 4] = [
+        Contender::Ega,
+        Contender::PlainGa,
+        Contender::Boustrophedon,
+        Contender::EgaSeededSkipping,
+    ];
 }
 
 /// One contender's routes over the whole fleet.
@@ -66,7 +77,8 @@ pub struct FleetComparison {
     pub seed: u64,
     /// Reachable free area of G' / swath width, metres (`plan_fleet`'s lower bound).
     pub lower_bound_m: f64,
-    /// EGA, plain GA, boustrophedon, in [`Contender::ALL`] order.
+    /// EGA, plain GA, boustrophedon, EGA seeded and skipping, in [`Contender::ALL`]
+    /// order.
     pub routes: Vec<ContenderRoutes>,
 }
 
@@ -88,6 +100,11 @@ pub fn compare_fleet(
     let to_cover = part.total_cells();
     let lower_bound_m = to_cover as f64 * s2 / input.coverage.swath_width_m;
     let plain = input.ega.plain();
+    let helped = crate::coverage::CoverageParams {
+        seed_boustrophedon: true,
+        skip_swaths: true,
+        ..input.coverage.clone()
+    };
     let mut routes = Vec::new();
     for contender in Contender::ALL {
         let t0 = now();
@@ -111,6 +128,10 @@ pub fn compare_fleet(
                     }
                     Contender::Boustrophedon => plan_boustrophedon(setup, &input.coverage)
                         .map(|f| summary(&f.route, f.covered_cells.len())),
+                    Contender::EgaSeededSkipping => {
+                        plan_coverage(setup, &helped, &input.ega, seed, None, |_| {})
+                            .map(|c| summary(&c.route, c.covered_cells.len()))
+                    }
                 }
             });
         let plan_s = now() - t0;
@@ -162,13 +183,13 @@ pub fn shipped_comparisons(now: &dyn Fn() -> f64) -> Vec<Result<FleetComparison,
 /// contender.
 pub fn comparison_markdown(rows: &[Result<FleetComparison, String>]) -> String {
     let mut out = String::from(
-        "| scenario | UAVs | seed | lower bound m | EGA m (ratio, covered) | plain GA m (ratio, covered) | boustrophedon m (ratio, covered) | EGA / boustrophedon | sharp corners E / G / B | plan s E / G / B |\n|---|---|---|---|---|---|---|---|---|---|\n",
+        "| scenario | UAVs | seed | lower bound m | EGA m (ratio, covered) | plain GA m (ratio, covered) | boustrophedon m (ratio, covered) | EGA seeded with the boustrophedon order, skipping swaths, m (ratio, covered) | EGA / boustrophedon | sharp corners E / G / B / S | plan s E / G / B / S |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let c = match r {
             Ok(c) => c,
             Err(e) => {
-                let _ = writeln!(out, "| failed: {e} | | | | | | | | | |");
+                let _ = writeln!(out, "| failed: {e} | | | | | | | | | | |");
                 continue;
             }
         };
@@ -189,7 +210,7 @@ pub fn comparison_markdown(rows: &[Result<FleetComparison, String>]) -> String {
         };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.1} | {} | {} | {} | {vs} | {} / {} / {} | {} / {} / {} |",
+            "| {} | {} | {} | {:.1} | {} | {} | {} | {} | {vs} | {} / {} / {} / {} | {} / {} / {} / {} |",
             c.case,
             c.uavs,
             c.seed,
@@ -197,12 +218,15 @@ pub fn comparison_markdown(rows: &[Result<FleetComparison, String>]) -> String {
             cell(0),
             cell(1),
             cell(2),
+            cell(3),
             of(0, &|r| r.sharp_corners.to_string()),
             of(1, &|r| r.sharp_corners.to_string()),
             of(2, &|r| r.sharp_corners.to_string()),
+            of(3, &|r| r.sharp_corners.to_string()),
             of(0, &|r| format!("{:.2}", r.plan_s)),
             of(1, &|r| format!("{:.2}", r.plan_s)),
             of(2, &|r| format!("{:.2}", r.plan_s)),
+            of(3, &|r| format!("{:.2}", r.plan_s)),
         );
     }
     out
@@ -222,7 +246,7 @@ mod tests {
     }
 
     #[test]
-    fn the_ega_column_is_plan_fleets_route_and_all_three_cover_the_same_cells() {
+    fn the_ega_column_is_plan_fleets_route_and_all_contenders_cover_the_same_cells() {
         let now = || 0.0;
         for name in ["01_single_uav_open_field", "02_small_orchard"] {
             let input = shipped_input(name);

@@ -15,7 +15,7 @@
 //! 3. crossover (`crossover.rs`): at the most compatible gene, eq. 3.7;
 //! 4. mutation (`mutation.rs`): of genes whose `mu_effectiveness > theta`;
 //! 5. control (`control.rs`): a Sugeno controller adapts P_c and P_m from diversity
-//!    and stagnation;
+//!    and stagnation, around the P_c and P_m given (its operating point);
 //! 6. elitism and convergence (`convergence.rs`): eq. 3.9 held for K generations, the
 //!    best reached the problem's quality bound (see below), or MaxGen.
 //!
@@ -326,12 +326,14 @@ pub fn run<P: GeneticProblem>(
     history.push(stats0);
     conv.observe(best.eval.fitness);
 
+    let controller = control::FuzzyController::default();
+    let given = (params.crossover_probability, params.mutation_probability);
     for generation in 1..=params.max_generations {
+        // The controller's rates around the given P_c and P_m (at the defaults, its
+        // rule outputs themselves).
         if params.adaptive && params.variant == GaVariant::Enhanced {
             let stag = stagnation as f64 / params.stall_generations.max(1) as f64;
-            let (c, m) = control::FuzzyController::default().adapt(scores.diversity, stag);
-            p_c = c;
-            p_m = m;
+            (p_c, p_m) = controller.adapt_around(given, scores.diversity, stag);
         }
         let mut next: Vec<Member<P::Chromosome>> = elites(&pop, params.elite.min(n - 1));
         while next.len() < n {
