@@ -127,6 +127,9 @@ pub struct CoverageParams {
     /// not honour is taken back after the GA, and the order so restored can keep a
     /// corner the turn repair cannot make legal (seen on the synthetic scale farm).
     pub skip_swaths: bool,
+    /// Passes of the local search ([`CoverageProblem::improved`]) over the GA's best
+    /// order before it is flown; 0 flies the GA's order as it is \[0\].
+    pub local_search_passes: usize,
 }
 
 impl Default for CoverageParams {
@@ -141,6 +144,7 @@ impl Default for CoverageParams {
             far_detour_factor: 1.3,
             seed_boustrophedon: false,
             skip_swaths: false,
+            local_search_passes: 0,
         }
     }
 }
@@ -714,6 +718,123 @@ impl<'a> CoverageProblem<'a> {
         CoverageChromosome::ordered(genes)
     }
 
+    /// `c` after a first-improvement local search on the fitness, at most `passes`
+    /// passes: each swath, and each run of two or three consecutive swaths, moved
+    /// (either way round) to just after or before a swath with an end among the
+    /// nearest ends of its own (or-opt), and each gene's predecessor joined to one of
+    /// its nearest swath ends by reversing the genes between (2-opt). A move is kept
+    /// when it makes the chromosome [`ega::better`] and adds no sharp corner; a pass
+    /// with no such move ends the search. Deterministic: moves are tried in a fixed
+    /// order.
+    pub fn improved(&self, mut c: CoverageChromosome, passes: usize) -> CoverageChromosome {
+        let n = self.n();
+        if n < 3 {
+            return c;
+        }
+        let mut best = self.evaluate(&c);
+        let mut violation = self.measures(&c).0.violation;
+        let mut try_keep = |cand: CoverageChromosome, c: &mut CoverageChromosome| {
+            let e = self.evaluate(&cand);
+            if !(ega::better(&e, &best) && e.fitness > best.fitness + 1e-12) {
+                return false;
+            }
+            // No move may add a sharp corner: the turn repair cannot make every one
+            // legal, and the fitness prices them below what a shortcut saves.
+            let v = self.measures(&cand).0.violation;
+            if v > violation + 1e-12 {
+                return false;
+            }
+            best = e;
+            violation = v;
+            *c = cand;
+            true
+        };
+        for _ in 0..passes {
+            let mut moved = false;
+            // Or-opt.
+            for len in 1..=3usize.min(n - 1) {
+                let mut k = 0;
+                while k + len <= n {
+                    let seg: Vec<(u32, bool)> = c.genes[k..k + len].to_vec();
+                    let in_seg = |s: u32| seg.iter().any(|g| g.0 == s);
+                    let mut targets: Vec<u32> = self.neighbours[self.entry(seg[0]) as usize]
+                        .iter()
+                        .chain(&self.neighbours[self.exit(seg[len - 1]) as usize])
+                        .map(|&f| f / 2)
+                        .filter(|&t| !in_seg(t))
+                        .collect();
+                    targets.sort_unstable();
+                    targets.dedup();
+                    let mut done = false;
+                    'targets: for t in targets {
+                        let mut rest: Vec<(u32, bool)> = c.genes[..k].to_vec();
+                        rest.extend_from_slice(&c.genes[k + len..]);
+                        let Some(p) = rest.iter().position(|g| g.0 == t) else {
+                            continue;
+                        };
+                        for at in [p + 1, p] {
+                            for flip in [false, true] {
+                                let mut piece = seg.clone();
+                                if flip {
+                                    piece.reverse();
+                                    piece.iter_mut().for_each(|g| g.1 = !g.1);
+                                }
+                                let mut genes = rest.clone();
+                                genes.splice(at..at, piece);
+                                if genes == c.genes {
+                                    continue;
+                                }
+                                let cand = CoverageChromosome {
+                                    genes,
+                                    skipped: c.skipped.clone(),
+                                };
+                                if try_keep(cand, &mut c) {
+                                    done = true;
+                                    break 'targets;
+                                }
+                            }
+                        }
+                    }
+                    moved |= done;
+                    k += 1;
+                }
+            }
+            // 2-opt.
+            for k in 0..n {
+                let prev_exit = if k == 0 {
+                    self.start_id()
+                } else {
+                    self.exit(c.genes[k - 1])
+                };
+                let nb = self.neighbours[prev_exit as usize].clone();
+                let pos = self.positions(&c);
+                for f in nb {
+                    let m = pos[(f / 2) as usize];
+                    let mut genes = c.genes.clone();
+                    if m >= k {
+                        Self::reverse_segment(&mut genes, k, m);
+                    } else if m + 1 < k {
+                        Self::reverse_segment(&mut genes, m + 1, k - 1);
+                    } else {
+                        continue;
+                    }
+                    let cand = CoverageChromosome {
+                        genes,
+                        skipped: c.skipped.clone(),
+                    };
+                    if try_keep(cand, &mut c) {
+                        moved = true;
+                        break;
+                    }
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+        c
+    }
+
     fn reverse_segment(genes: &mut [(u32, bool)], lo: usize, hi: usize) {
         genes[lo..=hi].reverse();
         for g in &mut genes[lo..=hi] {
@@ -1054,7 +1175,7 @@ pub fn plan_coverage_with_swaths(
     let run: EgaRun<CoverageChromosome> =
         ega::run(&problem, ega_params, seed, seeds, on_generation)?;
     let b_eval = problem.evaluate(&boustro);
-    let (best, flown) = problem.flown_seeing_all(run.best);
+    let (best, flown) = problem.flown_searched(run.best, params.local_search_passes);
     Some(CoveragePlan {
         route: flown.route,
         swaths: plan.swaths.clone(),
@@ -1112,6 +1233,28 @@ impl CoverageProblem<'_> {
         }
     }
 
+    /// `c` improved by [`Self::improved`] and flown ([`Self::flown_seeing_all`]), or
+    /// `c` flown as it is where the search's route comes out no shorter, or with more
+    /// corners the turn repair could not make legal.
+    pub fn flown_searched(
+        &self,
+        c: CoverageChromosome,
+        passes: usize,
+    ) -> (CoverageChromosome, FlownOrder) {
+        let searched = self.improved(c.clone(), passes);
+        if searched == c {
+            return self.flown_seeing_all(c);
+        }
+        let (s, sf) = self.flown_seeing_all(searched);
+        let (o, of) = self.flown_seeing_all(c);
+        if sf.route.length_m < of.route.length_m && sf.route.sharp_corners <= of.route.sharp_corners
+        {
+            (s, sf)
+        } else {
+            (o, of)
+        }
+    }
+
     /// [`Self::flown`] of `c`, after flying again every skipped swath with a cell the
     /// flown route does not see (turn repair can move a transition off it). The route
     /// then sees every cell some swath sees. Skips are kept only where the flown route
@@ -1164,7 +1307,11 @@ pub fn plan_boustrophedon(setup: CoverageSetup<'_>, params: &CoverageParams) -> 
         return None;
     }
     let problem = CoverageProblem::new(setup, params, &plan);
-    Some(problem.flown(&problem.boustrophedon()))
+    Some(
+        problem
+            .flown_searched(problem.boustrophedon(), params.local_search_passes)
+            .1,
+    )
 }
 
 /// The swaths [`plan_coverage`] cuts in `setup`'s region; `None` for an empty region.

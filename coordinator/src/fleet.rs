@@ -200,6 +200,27 @@ pub struct UavPlan {
     pub min_clearance_m: Option<f64>,
 }
 
+impl UavPlan {
+    /// Length of the route from the UAV's start to where it enters its first swath,
+    /// metres: the approach a coverage route has and a coverage pattern planned
+    /// without a start (as Fields2Cover plans) has not. `None` for a point-to-point
+    /// plan, or where the entry is not a vertex of the route (turn repair moved it).
+    pub fn approach_m(&self) -> Option<f64> {
+        let PlanChromosome::Coverage(c) = &self.chromosome else {
+            return None;
+        };
+        let g = c.flown().next()?;
+        let entry = self.swaths.get(g.0 as usize)?.ends(g.1).0;
+        let k = self.route.iter().position(|p| (p - entry).norm() < 1e-6)?;
+        Some(
+            self.route[..=k]
+                .windows(2)
+                .map(|w| (w[1] - w[0]).norm())
+                .sum(),
+        )
+    }
+}
+
 /// Partition statistics.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PartitionStats {

@@ -13,6 +13,7 @@
 //! | `fleet.max_turn_deg` (degrees) | `max_turn_rad` (radians) |
 //! | `fleet.swath_width_m` | `coverage.swath_width_m` |
 //! | `planner.ega.sweep_angles` (n) | `coverage.candidate_angles` = `k pi / n`, k < n |
+//! | `planner.ega.local_search` | `coverage.local_search_passes` |
 //! | `fleet.safety_margin_m` | `point_to_point.safety_margin_m` |
 //! | `planner.ega.population`, `max_generations`, `crossover_prob`, `mutation_prob`, `convergence_epsilon`, `convergence_generations`, `mutation_threshold`, `elitism` | `ega` (PopSize, MaxGen, P_c, P_m, epsilon and K of eq. 3.9, theta of 3.4.5, elite) |
 //! | `planner.ega.weights`, `uncertainty_alpha` | `fitness` (w1, w2, w3 of eq. 3.5, w4 of eq. 3.3's interest term, alpha of eq. 3.6) |
@@ -96,6 +97,7 @@ impl FleetPlanInput {
         input.coverage.candidate_angles = (0..n_angles)
             .map(|k| k as f64 * std::f64::consts::PI / n_angles as f64)
             .collect();
+        input.coverage.local_search_passes = ega_cfg.local_search;
         input.point_to_point.safety_margin_m = fleet.safety_margin_m;
         input.ega.population_size = ega_cfg.population;
         input.ega.max_generations = ega_cfg.max_generations;

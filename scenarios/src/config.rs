@@ -255,6 +255,10 @@ pub struct EgaConfig {
     /// How many sweep directions, evenly spread over 180 degrees, the coverage planner
     /// tries per region, in 1..=180. Default 8 (every 22.5 degrees).
     pub sweep_angles: usize,
+    /// Passes of the coverage planner's local search over the GA's best order (or-opt
+    /// and 2-opt moves, kept where they improve the fitness), 0 to 1000; 0 flies the
+    /// GA's order. Default 0.
+    pub local_search: usize,
 }
 
 impl Default for EgaConfig {
@@ -271,6 +275,7 @@ impl Default for EgaConfig {
             weights: FitnessWeights::default(),
             uncertainty_alpha: 0.2,
             sweep_angles: 8,
+            local_search: 0,
         }
     }
 }

@@ -1035,6 +1035,7 @@ fn resolve_ega(src: &Source<'_>, e: &EgaConfig) -> Result<EgaConfig, ScenarioErr
         1_000_000,
     )?;
     count("sweep_angles", e.sweep_angles, 1, 180)?;
+    count("local_search", e.local_search, 0, 1000)?;
     if e.elitism >= e.population {
         return Err(src.invalid(
             format!("{p}.elitism"),

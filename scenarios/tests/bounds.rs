@@ -138,3 +138,30 @@ fn a_route_may_start_outside_only_while_the_footprint_touches_the_field() {
         "{msg}"
     );
 }
+
+#[test]
+fn local_search_passes_and_the_interest_weight_are_bounded() {
+    // 02's `[planner.ega]` sets `max_generations`; the new keys go on the next line.
+    let s = find_shipped("02_small_orchard").expect("a shipped scenario");
+    for (line, key) in [
+        ("local_search = 1001", "planner.ega.local_search"),
+        (
+            "weights = { interest = -1.0 }",
+            "planner.ega.weights.interest",
+        ),
+    ] {
+        let text = s.text.replace(
+            "max_generations = 150",
+            &format!("max_generations = 150\n{line}"),
+        );
+        let err = Scenario::parse(&text, s.file_name).expect_err(line);
+        assert_eq!(err.key(), Some(key), "{err}");
+        assert!(err.line().is_some(), "{err}");
+    }
+    let text = s.text.replace(
+        "max_generations = 150",
+        "max_generations = 150\nlocal_search = 20",
+    );
+    let loaded = Scenario::parse(&text, s.file_name).expect("20 passes load");
+    assert_eq!(loaded.planner().ega.local_search, 20);
+}

@@ -10,10 +10,11 @@
 //!   uniform operators, fixed P_c and P_m);
 //! - **boustrophedon**: [`plan_boustrophedon`], the order the EGA reports as its
 //!   baseline (swaths in line order, alternating), with no GA at all;
-//! - **EGA seeded, skipping**: the EGA with the boustrophedon order in its initial
-//!   population and swath skipping allowed (`CoverageParams::seed_boustrophedon`,
-//!   `skip_swaths`, both off in the fleet's planner): the helped row, beside the
-//!   unhelped EGA of the first column.
+//! - **EGA + local search**, **boustrophedon + local search**: the same two with
+//!   [`LOCAL_SEARCH_PASSES`] passes of the local search over their order
+//!   (`CoverageParams::local_search_passes`, the scenario's `planner.ega.local_search`,
+//!   off by default): how much of the EGA's gain over the boustrophedon order a
+//!   deterministic search also finds.
 //!
 //! [`plan_fleet`]: crate::fleet::plan_fleet
 //! [`EgaParams::plain`]: crate::ega::EgaParams::plain
@@ -34,17 +35,23 @@ pub enum Contender {
     PlainGa,
     /// The boustrophedon order, no GA.
     Boustrophedon,
-    /// The EGA seeded with the boustrophedon order, skipping swaths.
-    EgaSeededSkipping,
+    /// The EGA, its best order improved by the local search.
+    EgaLocalSearch,
+    /// The boustrophedon order improved by the local search.
+    BoustrophedonLocalSearch,
 }
 
+/// Local-search passes of the `+ local search` rows.
+pub const LOCAL_SEARCH_PASSES: usize = 20;
+
 impl Contender {
-    /// All four, in table order.
-    pub const ALL: [Contender; 4] = [
+    /// All five, in table order.
+    pub const ALL: [Contender; 5] = [
         Contender::Ega,
         Contender::PlainGa,
         Contender::Boustrophedon,
-        Contender::EgaSeededSkipping,
+        Contender::EgaLocalSearch,
+        Contender::BoustrophedonLocalSearch,
     ];
 }
 
@@ -77,8 +84,7 @@ pub struct FleetComparison {
     pub seed: u64,
     /// Reachable free area of G' / swath width, metres (`plan_fleet`'s lower bound).
     pub lower_bound_m: f64,
-    /// EGA, plain GA, boustrophedon, EGA seeded and skipping, in [`Contender::ALL`]
-    /// order.
+    /// In [`Contender::ALL`] order.
     pub routes: Vec<ContenderRoutes>,
 }
 
@@ -100,9 +106,8 @@ pub fn compare_fleet(
     let to_cover = part.total_cells();
     let lower_bound_m = to_cover as f64 * s2 / input.coverage.swath_width_m;
     let plain = input.ega.plain();
-    let helped = crate::coverage::CoverageParams {
-        seed_boustrophedon: true,
-        skip_swaths: true,
+    let searched = crate::coverage::CoverageParams {
+        local_search_passes: LOCAL_SEARCH_PASSES,
         ..input.coverage.clone()
     };
     let mut routes = Vec::new();
@@ -128,10 +133,12 @@ pub fn compare_fleet(
                     }
                     Contender::Boustrophedon => plan_boustrophedon(setup, &input.coverage)
                         .map(|f| summary(&f.route, f.covered_cells.len())),
-                    Contender::EgaSeededSkipping => {
-                        plan_coverage(setup, &helped, &input.ega, seed, None, |_| {})
+                    Contender::EgaLocalSearch => {
+                        plan_coverage(setup, &searched, &input.ega, seed, None, |_| {})
                             .map(|c| summary(&c.route, c.covered_cells.len()))
                     }
+                    Contender::BoustrophedonLocalSearch => plan_boustrophedon(setup, &searched)
+                        .map(|f| summary(&f.route, f.covered_cells.len())),
                 }
             });
         let plan_s = now() - t0;
@@ -183,13 +190,13 @@ pub fn shipped_comparisons(now: &dyn Fn() -> f64) -> Vec<Result<FleetComparison,
 /// contender.
 pub fn comparison_markdown(rows: &[Result<FleetComparison, String>]) -> String {
     let mut out = String::from(
-        "| scenario | UAVs | seed | lower bound m | EGA m (ratio, covered) | plain GA m (ratio, covered) | boustrophedon m (ratio, covered) | EGA seeded with the boustrophedon order, skipping swaths, m (ratio, covered) | EGA / boustrophedon | sharp corners E / G / B / S | plan s E / G / B / S |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| scenario | UAVs | seed | lower bound m | EGA m (ratio, covered) | plain GA m (ratio, covered) | boustrophedon m (ratio, covered) | EGA + local search m (ratio, covered) | boustrophedon + local search m (ratio, covered) | EGA / boustrophedon | EGA + LS / boustrophedon + LS | sharp corners E / G / B / E+LS / B+LS | plan s E / G / B / E+LS / B+LS |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let c = match r {
             Ok(c) => c,
             Err(e) => {
-                let _ = writeln!(out, "| failed: {e} | | | | | | | | | | |");
+                let _ = writeln!(out, "| failed: {e} | | | | | | | | | | | | | |");
                 continue;
             }
         };
@@ -204,13 +211,14 @@ pub fn comparison_markdown(rows: &[Result<FleetComparison, String>]) -> String {
         let of = |k: usize, f: &dyn Fn(&ContenderRoutes) -> String| {
             c.routes.get(k).map_or("-".to_string(), f)
         };
-        let vs = match (c.routes.first(), c.routes.get(2)) {
+        let over = |a: usize, b: usize| match (c.routes.get(a), c.routes.get(b)) {
             (Some(e), Some(b)) if b.length_m > 0.0 => format!("{:.4}", e.length_m / b.length_m),
             _ => "-".to_string(),
         };
+        let (vs, vs_ls) = (over(0, 2), over(3, 4));
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.1} | {} | {} | {} | {} | {vs} | {} / {} / {} / {} | {} / {} / {} / {} |",
+            "| {} | {} | {} | {:.1} | {} | {} | {} | {} | {} | {vs} | {vs_ls} | {} | {} |",
             c.case,
             c.uavs,
             c.seed,
@@ -219,14 +227,15 @@ pub fn comparison_markdown(rows: &[Result<FleetComparison, String>]) -> String {
             cell(1),
             cell(2),
             cell(3),
-            of(0, &|r| r.sharp_corners.to_string()),
-            of(1, &|r| r.sharp_corners.to_string()),
-            of(2, &|r| r.sharp_corners.to_string()),
-            of(3, &|r| r.sharp_corners.to_string()),
-            of(0, &|r| format!("{:.2}", r.plan_s)),
-            of(1, &|r| format!("{:.2}", r.plan_s)),
-            of(2, &|r| format!("{:.2}", r.plan_s)),
-            of(3, &|r| format!("{:.2}", r.plan_s)),
+            cell(4),
+            (0..5)
+                .map(|k| of(k, &|r| r.sharp_corners.to_string()))
+                .collect::<Vec<_>>()
+                .join(" / "),
+            (0..5)
+                .map(|k| of(k, &|r| format!("{:.2}", r.plan_s)))
+                .collect::<Vec<_>>()
+                .join(" / "),
         );
     }
     out
@@ -261,9 +270,12 @@ mod tests {
                 assert!(r.coverage_fraction > 0.99, "{name} {:?}", r.contender);
                 assert!(r.ratio >= 1.0, "{name} {:?}: {}", r.contender, r.ratio);
             }
-            // The plain GA and the boustrophedon order are other routes.
+            // The plain GA and the boustrophedon order are other routes; the local
+            // search never lengthens a flown route.
             assert_ne!(c.routes[1].length_m, c.routes[0].length_m, "{name}");
             assert_ne!(c.routes[2].length_m, c.routes[0].length_m, "{name}");
+            assert!(c.routes[3].length_m <= c.routes[0].length_m, "{name}");
+            assert!(c.routes[4].length_m <= c.routes[2].length_m, "{name}");
         }
     }
 

@@ -273,6 +273,14 @@ pub struct FieldShapeRow {
     pub route_m: f64,
     /// `route_m / lower_bound_m`.
     pub ratio: f64,
+    /// The routes without their approach legs ([`crate::fleet::UavPlan::approach_m`])
+    /// over `lower_bound_m`: the pattern alone, as Fields2Cover's routes (which have
+    /// no start) measure it. `None` where an approach is not found. Not the target's
+    /// figure: `ratio` is.
+    pub pattern_ratio: Option<f64>,
+    /// `ratio` of the same plan with the local search on
+    /// ([`super::contenders::LOCAL_SEARCH_PASSES`] passes; off in the default plan).
+    pub local_search_ratio: f64,
     /// Covered / reachable free cells of G'.
     pub coverage_fraction: f64,
     /// Wall time of `plan_fleet` (partition and every UAV's plan), seconds.
@@ -321,6 +329,8 @@ pub fn field_shape_rows(now: &dyn Fn() -> f64) -> Vec<FieldShapeRow> {
                     lower_bound_m: 0.0,
                     route_m: 0.0,
                     ratio: 0.0,
+                    pattern_ratio: None,
+                    local_search_ratio: 0.0,
                     coverage_fraction: 0.0,
                     plan_s: 0.0,
                     over_one_uav: None,
@@ -341,15 +351,26 @@ pub fn field_shape_rows(now: &dyn Fn() -> f64) -> Vec<FieldShapeRow> {
                 let planned = shape.input(swath_m, uavs).and_then(|input| {
                     let t0 = now();
                     let plan = plan_fleet(&input, None)?;
-                    Ok((input, plan, now() - t0))
+                    let dt = now() - t0;
+                    let mut searched = input.clone();
+                    searched.coverage.local_search_passes = super::contenders::LOCAL_SEARCH_PASSES;
+                    let ls = plan_fleet(&searched, None)?;
+                    Ok((input, plan, dt, ls.coverage_ratio))
                 });
                 match planned {
-                    Ok((input, plan, dt)) => {
+                    Ok((input, plan, dt, ls_ratio)) => {
+                        row.local_search_ratio = ls_ratio;
                         let s = input.grid.cell_size();
                         row.free_area_m2 = plan.cells_to_cover as f64 * s * s;
                         row.lower_bound_m = plan.coverage_lower_bound_m;
                         row.route_m = plan.total_length_m;
                         row.ratio = plan.coverage_ratio;
+                        row.pattern_ratio = plan
+                            .uavs
+                            .iter()
+                            .map(|u| u.approach_m().map(|a| u.length_m - a))
+                            .sum::<Option<f64>>()
+                            .map(|m| m / plan.coverage_lower_bound_m.max(1e-9));
                         row.coverage_fraction = plan.coverage_fraction;
                         row.plan_s = dt;
                         if uavs == 1 {
@@ -370,13 +391,13 @@ pub fn field_shape_rows(now: &dyn Fn() -> f64) -> Vec<FieldShapeRow> {
 /// The field-shapes table as Markdown.
 pub fn field_shape_table(rows: &[FieldShapeRow]) -> String {
     let mut out = String::from(
-        "| field | swath m | UAVs | polygon area m2 | free G' area m2 | area / swath m | route m | route / (area / swath) | Fields2Cover 2.1, published (quoted in issue 17) | covered | plan s | 3 UAVs total / 1 UAV | target | met |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| field | swath m | UAVs | polygon area m2 | free G' area m2 | area / swath m | route m | route / (area / swath) | same without the approach from the start | route / (area / swath) with `local_search = 20` | Fields2Cover 2.1, published (quoted in issue 17) | covered | plan s | 3 UAVs total / 1 UAV | target | met |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         if let Some(e) = &r.error {
             let _ = writeln!(
                 out,
-                "| {} | {} | {} | {:.0} | failed: {e} | | | | | | | | | no |",
+                "| {} | {} | {} | {:.0} | failed: {e} | | | | | | | | | | | no |",
                 r.field, r.swath_m, r.uavs, r.polygon_area_m2
             );
             continue;
@@ -388,7 +409,7 @@ pub fn field_shape_table(rows: &[FieldShapeRow]) -> String {
         };
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {:.0} | {:.0} | {:.1} | {:.1} | {:.4} | {} | {:.4} | {:.2} | {} | {target} | {} |",
+            "| {} | {} | {} | {:.0} | {:.0} | {:.1} | {:.1} | {:.4} | {} | {:.4} | {} | {:.4} | {:.2} | {} | {target} | {} |",
             r.field,
             r.swath_m,
             r.uavs,
@@ -397,6 +418,9 @@ pub fn field_shape_table(rows: &[FieldShapeRow]) -> String {
             r.lower_bound_m,
             r.route_m,
             r.ratio,
+            r.pattern_ratio
+                .map_or("-".to_string(), |x| format!("{x:.4}")),
+            r.local_search_ratio,
             r.fields2cover_published
                 .map_or("-".to_string(), |x| format!("{x:.3}")),
             r.coverage_fraction,
@@ -499,6 +523,11 @@ mod tests {
                     );
                     assert!((r.ratio - r.route_m / r.lower_bound_m).abs() < 1e-9, "{at}");
                     assert!(r.coverage_fraction > 0.99, "{at}: {}", r.coverage_fraction);
+                    // The pattern is the route less a positive approach.
+                    let pattern = r.pattern_ratio.expect("every route enters a swath");
+                    assert!(pattern < r.ratio && pattern > 0.9, "{at}: {pattern}");
+                    // The local search keeps only routes that fly shorter.
+                    assert!(r.local_search_ratio <= r.ratio, "{at}");
                     assert_eq!(
                         r.fields2cover_published,
                         if uavs == 1 {
