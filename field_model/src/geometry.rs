@@ -1,5 +1,5 @@
 //! Planar geometry on the grid: supercover line of sight, point-to-segment distance,
-//! polyline clearance, turn angles and inflections.
+//! polyline clearance, turn angles and inflections, the cells a swath covers.
 //!
 //! Obstacle cells are closed squares; clearance is the Euclidean distance from a path
 //! to the nearest point of any obstacle square, in metres.
@@ -343,9 +343,68 @@ pub fn turning_points(points: &[Point], tol_rad: f64) -> Vec<usize> {
     keep
 }
 
+/// Marks in `seen` every cell of `grid` whose centre lies within `swath_width_m / 2`
+/// of the polyline `points` (of its only point, when there is one): the cells a
+/// swath along it covers (docs/CONVENTIONS.md, "What covered means"), whatever their
+/// occupancy. `seen` holds one flag per cell, row-major, or this panics.
+pub fn mark_swath(grid: &Grid, points: &[Point], swath_width_m: f64, seen: &mut [bool]) {
+    assert_eq!(seen.len(), grid.len(), "one flag per cell of the grid");
+    let r = 0.5 * swath_width_m;
+    let s = grid.cell_size();
+    let (w, h) = (i64::from(grid.width()), i64::from(grid.height()));
+    let lone = (points.len() == 1).then(|| (points[0], points[0]));
+    let segments = points.windows(2).map(|p| (p[0], p[1])).chain(lone);
+    for (a, b) in segments {
+        // Cells whose centre may lie within r of the segment's bounding box.
+        let x0 = (((a.x.min(b.x) - r) / s - 0.5).floor() as i64).max(0);
+        let y0 = (((a.y.min(b.y) - r) / s - 0.5).floor() as i64).max(0);
+        let x1 = (((a.x.max(b.x) + r) / s - 0.5).ceil() as i64).min(w - 1);
+        let y1 = (((a.y.max(b.y) + r) / s - 0.5).ceil() as i64).min(h - 1);
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let c = Cell::new(x as u32, y as u32);
+                let i = grid.index(c);
+                if !seen[i] && point_segment_distance(grid.cell_center(c), a, b) <= r {
+                    seen[i] = true;
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_swath_marks_exactly_the_cells_within_half_its_width() {
+        let g = Grid::new(20, 12, 0.5).expect("grid");
+        let route = [pt(1.2, 1.0), pt(8.7, 1.0), pt(8.7, 4.3), pt(-0.4, 5.9)];
+        let mut seen = vec![false; g.len()];
+        mark_swath(&g, &route, 1.5, &mut seen);
+        // Brute force: every cell against every segment.
+        let brute: Vec<bool> = g
+            .cells()
+            .map(|c| {
+                route
+                    .windows(2)
+                    .any(|p| point_segment_distance(g.cell_center(c), p[0], p[1]) <= 0.75)
+            })
+            .collect();
+        assert_eq!(seen, brute);
+        assert!(seen.iter().filter(|s| **s).count() > 40);
+        // One point: a disc of cells around it, and nothing at all for no point.
+        let mut seen = vec![false; g.len()];
+        mark_swath(&g, &[pt(5.0, 3.0)], 1.0, &mut seen);
+        let disc: Vec<Cell> = g.cells().filter(|c| seen[g.index(*c)]).collect();
+        assert_eq!(
+            disc,
+            [(9, 5), (10, 5), (9, 6), (10, 6)].map(|(x, y)| Cell::new(x, y))
+        );
+        let mut seen = vec![false; g.len()];
+        mark_swath(&g, &[], 1.0, &mut seen);
+        assert!(!seen.contains(&true));
+    }
 
     fn pt(x: f64, y: f64) -> Point {
         Point::new(x, y)
