@@ -26,10 +26,10 @@ use drone_agent::run::AgentRunConfig;
 use protocol::guard::{Bounds, DropReason, Drops, EpochRule, Guard, SEQ_MAX_JUMP, SEQ_WINDOW};
 use protocol::msg::{
     AgentHello, Barrier, Body, Clock, Coverage, Envelope, FieldMap, FieldUpdate, FlightState,
-    Header, MessageKind, MessageRef, MissionPhase, MissionStatus, MissionSummary, ObstacleMotion,
-    ObstacleReport, PROTOCOL_VERSION, PeerFix, Plan, PlanReason, PlanningRecord, Point, Region,
-    ReportApplied, RowSpan, ScenarioText, Step, StepDone, Telemetry, UavCoverage, UavId,
-    UavSummary, Welcome,
+    FreeGround, Header, MessageKind, MessageRef, MissionPhase, MissionStatus, MissionSummary,
+    ObstacleMotion, ObstacleReport, PROTOCOL_VERSION, PeerFix, Plan, PlanReason, PlanningRecord,
+    Point, Region, ReportApplied, RowSpan, ScenarioText, Step, StepDone, Telemetry, UavCoverage,
+    UavId, UavSummary, Welcome,
 };
 use protocol::topic::{self, FleetId, sender};
 use rand::rngs::ChaCha8Rng;
@@ -1097,10 +1097,19 @@ impl Gen {
                 } else {
                     self.rng.random_range(0..=cells)
                 };
+                let free_cells = if wild {
+                    self.rng.random()
+                } else {
+                    self.rng.random_range(0..=cells)
+                };
                 let n = self.list_len(wild, c.uavs as usize);
                 Coverage {
                     covered_cells: self.rng.random_range(0..=total_cells),
                     total_cells,
+                    free_ground: FreeGround {
+                        free_cells,
+                        covered_cells: self.rng.random_range(0..=free_cells),
+                    },
                     per_uav: (0..n)
                         .map(|_| UavCoverage {
                             uav: self.uav(c, wild),
@@ -1247,8 +1256,16 @@ impl Gen {
 
     fn summary(&mut self, c: &Ctx, wild: bool) -> MissionSummary {
         let n = self.list_len(wild, c.uavs as usize);
+        let fraction = |g: &mut Self| {
+            if wild {
+                g.any_f64()
+            } else {
+                g.rng.random_range(0.0..=1.0)
+            }
+        };
         MissionSummary {
-            coverage_fraction: self.any_f64(),
+            coverage_fraction: fraction(self),
+            coverage_fraction_of_free: fraction(self),
             collisions: self.version(wild),
             min_clearance_m: self.any_f64(),
             max_turn_rad: self.any_f64(),

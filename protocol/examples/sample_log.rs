@@ -142,6 +142,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     Coverage {
                         covered_cells: u64::from(step / 2) * 3,
                         total_cells: 180,
+                        free_ground: FreeGround {
+                            free_cells: 200,
+                            covered_cells: u64::from(step / 2) * 3,
+                        },
                         per_uav: uav_ids
                             .iter()
                             .map(|&u| UavCoverage {
@@ -223,6 +227,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 phase: MissionPhase::Completed,
                 summary: Some(MissionSummary {
                     coverage_fraction: 1.0,
+                    coverage_fraction_of_free: 0.9,
                     collisions: 0,
                     min_clearance_m: 1.8,
                     max_turn_rad: 0.0,

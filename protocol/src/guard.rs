@@ -287,6 +287,12 @@ impl Bounds {
                         c.total_cells
                     ));
                 }
+                if c.free_ground.free_cells > cells {
+                    return Err(format!(
+                        "{} free cells of ground in a grid of {cells}",
+                        c.free_ground.free_cells
+                    ));
+                }
             }
             Body::MissionStatus(s) => {
                 if let Some(summary) = &s.summary {

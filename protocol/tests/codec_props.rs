@@ -306,21 +306,28 @@ fn body() -> impl Strategy<Value = Body> {
         (
             any::<u64>(),
             any::<u64>(),
+            (any::<u64>(), any::<u64>()),
             prop::collection::vec((any::<u32>(), any::<u64>(), any::<u64>()), 0..6)
         )
             .prop_map(
-                |(covered_cells, total_cells, per)| Body::Coverage(Coverage {
-                    covered_cells,
-                    total_cells,
-                    per_uav: per
-                        .into_iter()
-                        .map(|(uav, covered_cells, region_cells)| UavCoverage {
-                            uav,
-                            covered_cells,
-                            region_cells
-                        })
-                        .collect(),
-                })
+                |(covered_cells, total_cells, (free_cells, free_covered), per)| Body::Coverage(
+                    Coverage {
+                        covered_cells,
+                        total_cells,
+                        free_ground: FreeGround {
+                            free_cells,
+                            covered_cells: free_covered,
+                        },
+                        per_uav: per
+                            .into_iter()
+                            .map(|(uav, covered_cells, region_cells)| UavCoverage {
+                                uav,
+                                covered_cells,
+                                region_cells
+                            })
+                            .collect(),
+                    }
+                )
             ),
         (
             prop_oneof![
@@ -330,7 +337,14 @@ fn body() -> impl Strategy<Value = Body> {
                 name().prop_map(|reason| MissionPhase::Failed { reason }),
             ],
             prop::option::of((
-                (finite(), any::<u64>(), finite(), finite(), any::<u64>()),
+                (
+                    finite(),
+                    finite(),
+                    any::<u64>(),
+                    finite(),
+                    finite(),
+                    any::<u64>()
+                ),
                 (any::<u64>(), any::<u64>(), finite(), finite()),
                 prop::collection::vec(
                     (
@@ -349,11 +363,19 @@ fn body() -> impl Strategy<Value = Body> {
                 phase,
                 summary: summary.map(
                     |(
-                        (coverage_fraction, collisions, min_clearance_m, max_turn_rad, replans),
+                        (
+                            coverage_fraction,
+                            coverage_fraction_of_free,
+                            collisions,
+                            min_clearance_m,
+                            max_turn_rad,
+                            replans,
+                        ),
                         (obstacle_reports, messages_published, sim_duration_s, wall_s),
                         per,
                     )| MissionSummary {
                         coverage_fraction,
+                        coverage_fraction_of_free,
                         collisions,
                         min_clearance_m,
                         max_turn_rad,

@@ -169,6 +169,10 @@ fn mission(fleet: &FleetId) -> Vec<Envelope> {
         Coverage {
             covered_cells: 60,
             total_cells: 60,
+            free_ground: FreeGround {
+                free_cells: 72,
+                covered_cells: 66,
+            },
             per_uav: vec![],
         },
     ));

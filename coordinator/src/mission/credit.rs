@@ -4,7 +4,7 @@
 use crate::fleet::FleetPlan;
 use crate::partition::NO_REGION;
 use field_model::{Cell, Grid, Point};
-use protocol::msg::{Coverage, UavCoverage, UavId};
+use protocol::msg::{Coverage, FreeGround, UavCoverage, UavId};
 use std::collections::BTreeSet;
 
 /// Cells to cover (region cells still free in G') and how many are covered.
@@ -22,6 +22,20 @@ pub(super) fn coverage_of(plan: &FleetPlan, gp: &Grid, covered: &[bool]) -> (u64
     (total, done)
 }
 
+/// The field's free ground (cells of G free at the start, `free_at_start`) and how
+/// much of it is `covered`: every cell a swath reached counts, the margin band around
+/// obstacles and cells blocked since included (docs/CONVENTIONS.md).
+pub(super) fn free_ground_of(free_at_start: &[bool], covered: &[bool]) -> FreeGround {
+    let mut g = FreeGround::default();
+    for (&free, &c) in free_at_start.iter().zip(covered) {
+        if free {
+            g.free_cells += 1;
+            g.covered_cells += u64::from(c);
+        }
+    }
+    g
+}
+
 /// Cells of `uav`'s region still free in G' and not covered.
 pub(super) fn region_uncovered(plan: &FleetPlan, gp: &Grid, uav: UavId, covered: &[bool]) -> usize {
     plan.partition
@@ -32,14 +46,15 @@ pub(super) fn region_uncovered(plan: &FleetPlan, gp: &Grid, uav: UavId, covered:
         .count()
 }
 
-/// The coverage message: fleet totals and, for each of `uavs`, its region's cells.
+/// The coverage message: fleet totals, the field's free ground and, for each of
+/// `uavs`, its region's cells.
 pub(super) fn coverage_message(
     plan: &FleetPlan,
     gp: &Grid,
     covered: &[bool],
     uavs: &[UavId],
-    to_cover: u64,
-    done: u64,
+    (to_cover, done): (u64, u64),
+    free_ground: FreeGround,
 ) -> Coverage {
     let per_uav = uavs
         .iter()
@@ -64,6 +79,7 @@ pub(super) fn coverage_message(
     Coverage {
         covered_cells: done,
         total_cells: to_cover,
+        free_ground,
         per_uav,
     }
 }

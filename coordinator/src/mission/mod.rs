@@ -311,7 +311,7 @@ pub struct Mission {
     /// Planning records published so far (the next record's call id).
     calls: u64,
     agents: BTreeMap<UavId, AgentView>,
-    /// Free cells of G at the start, and how many.
+    /// Free cells of G at the start: the field's free ground.
     free_at_start: Vec<bool>,
     covered: Vec<bool>,
     covered_by: BTreeMap<UavId, u64>,
@@ -1249,16 +1249,21 @@ impl Mission {
         }
     }
 
+    /// The field's free ground (free cells of G at the start) and how much of it is
+    /// covered.
+    fn free_ground(&self) -> protocol::msg::FreeGround {
+        credit::free_ground_of(&self.free_at_start, &self.covered)
+    }
+
     fn coverage_message(&self) -> protocol::msg::Coverage {
-        let (to_cover, done) = self.coverage_counts();
         let uavs: Vec<UavId> = self.agents.keys().copied().collect();
         credit::coverage_message(
             self.plan(),
             self.refinement.grid(),
             &self.covered,
             &uavs,
-            to_cover,
-            done,
+            self.coverage_counts(),
+            self.free_ground(),
         )
     }
 

@@ -61,8 +61,13 @@ pub struct MissionReport {
     pub cells_to_cover: u64,
     /// Of those, covered.
     pub cells_covered: u64,
-    /// Covered share of all free cells of G (the margin band included).
+    /// Covered share of the field's free ground: free cells of G at the start, the
+    /// margin band included (CONVENTIONS.md).
     pub coverage_fraction_of_free: f64,
+    /// The field's free ground: free cells of G at the start.
+    pub free_cells: u64,
+    /// Of those, covered by some UAV's swath.
+    pub free_cells_covered: u64,
     /// Contacts with obstacles (true world) plus UAV pairs closer than the collision
     /// distance.
     pub collisions: u64,
@@ -193,6 +198,7 @@ impl Mission {
         let steps = || self.agents.values().filter_map(step_of);
         let summary = MissionSummary {
             coverage_fraction: fraction,
+            coverage_fraction_of_free: self.free_ground().fraction(),
             collisions,
             min_clearance_m: self
                 .agents
@@ -287,7 +293,7 @@ impl Mission {
         };
         let (to_cover, done_cells) = self.coverage_counts();
         let fleet = self.scenario.fleet();
-        let free_total = self.free_at_start.iter().filter(|f| **f).count();
+        let free_ground = self.free_ground();
         Ok(MissionReport {
             scenario: self.scenario.name().to_string(),
             transport: figures.transport.clone(),
@@ -307,16 +313,9 @@ impl Mission {
             coverage_fraction: summary.coverage_fraction,
             cells_to_cover: to_cover,
             cells_covered: done_cells,
-            coverage_fraction_of_free: if free_total == 0 {
-                1.0
-            } else {
-                self.covered
-                    .iter()
-                    .zip(&self.free_at_start)
-                    .filter(|(c, f)| **c && **f)
-                    .count() as f64
-                    / free_total as f64
-            },
+            coverage_fraction_of_free: free_ground.fraction(),
+            free_cells: free_ground.free_cells,
+            free_cells_covered: free_ground.covered_cells,
             collisions: summary.collisions,
             min_clearance_m: finite(summary.min_clearance_m),
             margin_m: fleet.safety_margin_m,

@@ -1,7 +1,7 @@
 //! The mission driven by hand: no bus, no process, no thread.
 
 use super::*;
-use protocol::msg::{Coverage, Plan, PlanningRecord, Region, StepDone};
+use protocol::msg::{Coverage, FreeGround, Plan, PlanningRecord, Region, StepDone};
 
 /// Two UAVs over a 24 m x 12 m field with a post in the middle; a short EGA.
 const FIELD: &str = r#"
@@ -496,6 +496,83 @@ fn covering_every_cell_completes_the_mission() {
     assert_eq!(r.ticks, 1);
     assert_eq!(r.per_uav.len(), 2);
     assert!(r.per_uav.iter().all(|u| !u.lost && u.covered_cells > 0));
+}
+
+/// Flies one tick in which each UAV reports `cells(m, uav)` covered; the mission
+/// must be over after it. Returns its report and its last coverage message.
+fn covering_in_one_tick(cells: impl Fn(&Mission, UavId) -> Vec<Cell>) -> (MissionReport, Coverage) {
+    let (mut m, _) = started();
+    m.begin_tick().expect("stage").expect("live");
+    for u in [0, 1] {
+        let p = start_of(&m, u);
+        m.handle(telemetry(u, 1, p, FlightState::Flying, &cells(&m, u), None));
+    }
+    let mut out = Vec::new();
+    m.end_tick(&mut out, &Inline).expect("end_tick");
+    assert!(m.is_over());
+    let mut end = Vec::new();
+    m.finish(&mut end, 10, 0.0, Default::default())
+        .expect("finish");
+    let coverage = end.iter().find_map(|(_, b)| match b {
+        Body::Coverage(c) => Some(c.clone()),
+        _ => None,
+    });
+    let summary = end.iter().find_map(|(_, b)| match b {
+        Body::MissionStatus(s) => s.summary.clone(),
+        _ => None,
+    });
+    let report = m.report(&RunFigures::default()).expect("report");
+    assert_eq!(
+        summary.map(|s| s.coverage_fraction_of_free),
+        Some(report.coverage_fraction_of_free)
+    );
+    (report, coverage.expect("the final coverage"))
+}
+
+#[test]
+fn the_free_ground_counts_the_margin_band_and_no_obstacle_cell() {
+    // 24 x 12 cells, the post 2 x 2 of them: 284 free cells of G. The 1 m margin
+    // around the post is free ground no route may enter.
+    let (m, _) = started();
+    let g = &m.input.grid;
+    let gp = m.refinement.grid();
+    assert_eq!(g.free_count(), 284);
+    let band: Vec<Cell> = g
+        .cells()
+        .filter(|c| g.is_free(*c) && !gp.is_free(*c))
+        .collect();
+    assert_eq!(band.len(), 12, "the band: {band:?}");
+    let to_cover = region_cells(&m, 0).len() + region_cells(&m, 1).len();
+    assert_eq!(to_cover, 284 - 12);
+
+    // Covering the cells to cover completes the mission and leaves the band unseen.
+    let (r, c) = covering_in_one_tick(region_cells);
+    assert_eq!(r.coverage_fraction, 1.0);
+    assert_eq!((r.free_cells, r.free_cells_covered), (284, 272));
+    assert_eq!(r.coverage_fraction_of_free, 272.0 / 284.0);
+    assert_eq!(
+        c.free_ground,
+        FreeGround {
+            free_cells: 284,
+            covered_cells: 272
+        }
+    );
+    assert_eq!((c.covered_cells, c.total_cells), (272, 272));
+
+    // Swaths over the whole field, the post and the band included: the band counts,
+    // the post does not.
+    let (r, c) = covering_in_one_tick(|m, u| {
+        let mut cells = region_cells(m, u);
+        if u == 0 {
+            let gp = m.refinement.grid();
+            cells.extend(m.input.grid.cells().filter(|c| !gp.is_free(*c)));
+        }
+        cells
+    });
+    assert_eq!((r.free_cells, r.free_cells_covered), (284, 284));
+    assert_eq!(r.coverage_fraction_of_free, 1.0);
+    assert_eq!(c.free_ground.fraction(), 1.0);
+    assert_eq!(r.cells_covered, 272, "the band is not a cell to cover");
 }
 
 #[test]

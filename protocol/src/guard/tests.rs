@@ -2,7 +2,8 @@ use super::*;
 use crate::auth::KEY_BYTES;
 use crate::codec;
 use crate::msg::{
-    AgentHello, MissionPhase, MissionStatus, Plan, PlanReason, RowSpan, Stamper, Telemetry, Welcome,
+    AgentHello, Coverage, FreeGround, MissionPhase, MissionStatus, MissionSummary, Plan,
+    PlanReason, RowSpan, Stamper, Telemetry, Welcome,
 };
 
 const EPOCH: u64 = 0x5eed_f00d;
@@ -359,6 +360,83 @@ fn bodies_outside_the_mission_are_invalid() {
     let bad_welcome = c.stamp(f64::INFINITY, Welcome::to(0, NONCE));
     assert_eq!(verdict(&mut fresh, &bad_welcome), Err(DropReason::Invalid));
     assert!(fresh.epoch().is_none(), "an invalid welcome names no epoch");
+}
+
+/// A coverage message of the 100 x 50 grid of [`bounds`].
+fn coverage(covered: u64, total: u64, free_covered: u64, free: u64) -> Coverage {
+    Coverage {
+        covered_cells: covered,
+        total_cells: total,
+        free_ground: FreeGround {
+            free_cells: free,
+            covered_cells: free_covered,
+        },
+        per_uav: Vec::new(),
+    }
+}
+
+fn summary(coverage_fraction: f64, coverage_fraction_of_free: f64) -> MissionStatus {
+    MissionStatus {
+        phase: MissionPhase::Completed,
+        summary: Some(MissionSummary {
+            coverage_fraction,
+            coverage_fraction_of_free,
+            collisions: 0,
+            min_clearance_m: 1.0,
+            max_turn_rad: 0.2,
+            per_uav: Vec::new(),
+            replans: 0,
+            obstacle_reports: 0,
+            messages_published: 9,
+            sim_duration_s: 10.0,
+            wall_s: 1.0,
+            dropped: Drops::new(),
+        }),
+    }
+}
+
+#[test]
+fn coverage_counts_and_fractions_must_fit_the_field() {
+    let mut c = coordinator();
+    let mut g = agent_guard(0, &mut c);
+    let mut verdict_of = |b: Body| verdict(&mut g, &c.stamp(1.0, b)).map(|e| e.is_some());
+    // 4990 free cells of the 5000, 4200 of them seen; 4000 reachable, 3990 covered.
+    assert_eq!(
+        verdict_of(coverage(3990, 4000, 4200, 4990).into()),
+        Ok(true)
+    );
+    assert_eq!(
+        verdict_of(coverage(5000, 5000, 5000, 5000).into()),
+        Ok(true)
+    );
+    for (what, bad) in [
+        ("covered > total", coverage(4001, 4000, 4200, 4990)),
+        (
+            "free ground covered > free",
+            coverage(3990, 4000, 4991, 4990),
+        ),
+        ("more free cells than the grid", coverage(0, 0, 0, 5001)),
+        ("more cells to cover than the grid", coverage(0, 5001, 0, 0)),
+    ] {
+        assert_eq!(
+            verdict_of(bad.into()),
+            Err(DropReason::Invalid),
+            "{what} is admitted"
+        );
+    }
+    assert_eq!(verdict_of(summary(1.0, 0.97).into()), Ok(true));
+    for (a, b) in [
+        (1.0, f64::NAN),
+        (1.0, 1.5),
+        (-0.1, 0.9),
+        (f64::INFINITY, 1.0),
+    ] {
+        assert_eq!(
+            verdict_of(summary(a, b).into()),
+            Err(DropReason::Invalid),
+            "a summary of coverage {a} and {b} of the free ground is admitted"
+        );
+    }
 }
 
 #[test]

@@ -24,7 +24,7 @@ use crate::topic::{self, FleetId, Topic};
 
 /// Version of the wire format and message set. Bumped on every incompatible change;
 /// the codec refuses messages of another version with [`Error::VersionMismatch`].
-pub const PROTOCOL_VERSION: u16 = 5;
+pub const PROTOCOL_VERSION: u16 = 6;
 
 /// A random id that is never 0 (0 means "none yet"): a mission epoch, a hello's
 /// nonce.
@@ -184,6 +184,7 @@ impl Body {
             Body::Telemetry(t) => t.validate(),
             Body::Clock(c) => c.validate(),
             Body::Coverage(c) => c.validate(),
+            Body::MissionStatus(s) => s.summary.as_ref().map_or(Ok(()), |m| m.validate()),
             Body::Welcome(w) => w.joining.as_ref().map_or(Ok(()), |j| j.validate()),
             _ => Ok(()),
         }
@@ -872,13 +873,51 @@ pub struct UavCoverage {
     pub region_cells: u64,
 }
 
+/// The field's free ground and how much of it the swaths saw (docs/CONVENTIONS.md,
+/// "What covered means"): beside the reachable cells of G' a mission covers, the
+/// share of the field itself, the margin band around obstacles included.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FreeGround {
+    /// Free cells of G when the mission started (the known field at t = 0).
+    pub free_cells: u64,
+    /// Of those, cells whose centre some UAV's swath reached.
+    pub covered_cells: u64,
+}
+
+impl FreeGround {
+    /// covered / free, 1 when the field has no free cell.
+    pub fn fraction(&self) -> f64 {
+        if self.free_cells == 0 {
+            1.0
+        } else {
+            self.covered_cells as f64 / self.free_cells as f64
+        }
+    }
+
+    /// Covered cells cannot exceed the free ones.
+    pub fn validate(&self, what: &'static str) -> Result<()> {
+        if self.covered_cells > self.free_cells {
+            return Err(Error::InvalidMessage {
+                what,
+                detail: format!(
+                    "{} covered cells of free ground out of {} free cells",
+                    self.covered_cells, self.free_cells
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// Fleet coverage progress, published by the coordinator.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Coverage {
-    /// Distinct cells covered by any UAV.
+    /// Distinct cells covered by any UAV, of the cells to cover.
     pub covered_cells: u64,
-    /// Reachable free cells to cover.
+    /// Reachable free cells to cover (of G', at this time).
     pub total_cells: u64,
+    /// The field's free ground and what of it any UAV's swath saw.
+    pub free_ground: FreeGround,
     /// Per UAV.
     pub per_uav: Vec<UavCoverage>,
 }
@@ -893,7 +932,7 @@ impl Coverage {
         }
     }
 
-    /// Covered cells cannot exceed the total.
+    /// Covered cells cannot exceed the total, nor covered free ground the free cells.
     pub fn validate(&self) -> Result<()> {
         if self.covered_cells > self.total_cells {
             return Err(Error::InvalidMessage {
@@ -904,7 +943,7 @@ impl Coverage {
                 ),
             });
         }
-        Ok(())
+        self.free_ground.validate("Coverage")
     }
 }
 
@@ -946,6 +985,8 @@ pub struct UavSummary {
 pub struct MissionSummary {
     /// Covered / reachable free cells.
     pub coverage_fraction: f64,
+    /// Covered share of the field's free ground ([`FreeGround::fraction`]).
+    pub coverage_fraction_of_free: f64,
     /// Collisions with obstacles or other UAVs.
     pub collisions: u64,
     /// Smallest clearance to an obstacle over the mission, metres.
@@ -966,6 +1007,24 @@ pub struct MissionSummary {
     pub wall_s: f64,
     /// Messages from the bus the coordinator dropped, by reason ([`crate::guard`]).
     pub dropped: crate::guard::Drops,
+}
+
+impl MissionSummary {
+    /// Its coverage figures must be fractions in [0, 1].
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("coverage_fraction", self.coverage_fraction),
+            ("coverage_fraction_of_free", self.coverage_fraction_of_free),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(Error::InvalidMessage {
+                    what: "MissionStatus",
+                    detail: format!("summary {name} {v} is not a fraction in [0, 1]"),
+                });
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Mission phase, and the summary once it ended.
