@@ -863,8 +863,13 @@ pub fn print_summary(r: &coordinator::run::MissionReport, wall_s: f64) {
         );
     } else {
         println!(
-            "coverage     {:.4} of {} reachable free cells of G' ({} covered); {:.4} of all free cells",
-            r.coverage_fraction, r.cells_to_cover, r.cells_covered, r.coverage_fraction_of_free
+            "coverage     {:.4} of {} reachable free cells of G' ({} covered); free ground {:.4} of {} free cells of G ({} covered)",
+            r.coverage_fraction,
+            r.cells_to_cover,
+            r.cells_covered,
+            r.coverage_fraction_of_free,
+            r.free_cells,
+            r.free_cells_covered
         );
     }
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2} m"));

@@ -1,8 +1,8 @@
 //! `agrifleet inspect F.mcap`: what a fleet log holds, in one summary.
 //!
 //! Topics and message counts, the time span (simulated and wall), per-UAV distance,
-//! energy and replans (from each UAV's last telemetry), coverage (from the last
-//! coverage message), global replans (plan versions and planning records), obstacle
+//! energy and replans (from each UAV's last telemetry), coverage of the reachable
+//! cells and of the field's free ground (from the last coverage message), global replans (plan versions and planning records), obstacle
 //! reports, the mission outcome, and the sensed -> applied latency of every obstacle
 //! report (header wall time of the report to the header wall time of each agent's
 //! `ReportApplied`). `--svg` draws the field, the regions, planned routes, flown
@@ -240,15 +240,23 @@ pub struct Outcome {
     pub summary: Option<MissionSummary>,
 }
 
-/// Coverage from the last coverage message.
+/// Coverage from the last coverage message (docs/CONVENTIONS.md, "What covered
+/// means").
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct CoverageFigures {
-    /// Distinct cells covered.
+    /// Distinct cells covered, of the cells to cover.
     pub covered_cells: u64,
-    /// Cells to cover.
+    /// Cells to cover: reachable free cells of G'.
     pub total_cells: u64,
     /// covered / total.
     pub fraction: f64,
+    /// The field's free ground: free cells of G at the start, the margin band
+    /// included.
+    pub free_cells: u64,
+    /// Of those, cells some UAV's swath reached.
+    pub free_cells_covered: u64,
+    /// free_cells_covered / free_cells.
+    pub fraction_of_free: f64,
     /// Simulated time of that message, seconds.
     pub at_sim_s: f64,
 }
@@ -806,6 +814,9 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
             covered_cells: c.covered_cells,
             total_cells: c.total_cells,
             fraction: c.fraction(),
+            free_cells: c.free_ground.free_cells,
+            free_cells_covered: c.free_ground.covered_cells,
+            fraction_of_free: c.free_ground.fraction(),
             at_sim_s: at,
         });
         for pu in &c.per_uav {
@@ -1022,8 +1033,9 @@ pub fn to_text(r: &Inspection) -> String {
     if let Some(m) = &r.mission.summary {
         let _ = writeln!(
             s,
-            "  summary    coverage {:.4}, {} collisions, min clearance {}, max turn {:.3} rad, {} replans, {} obstacle reports, {:.1} s simulated in {:.1} s",
+            "  summary    coverage {:.4} (free ground {:.4}), {} collisions, min clearance {}, max turn {:.3} rad, {} replans, {} obstacle reports, {:.1} s simulated in {:.1} s",
             m.coverage_fraction,
+            m.coverage_fraction_of_free,
             m.collisions,
             if m.min_clearance_m.is_finite() && m.min_clearance_m < f64::MAX {
                 format!("{:.2} m", m.min_clearance_m)
@@ -1059,8 +1071,14 @@ pub fn to_text(r: &Inspection) -> String {
         Some(c) => {
             let _ = writeln!(
                 s,
-                "coverage     {} of {} cells ({:.4}) at t = {:.2} s",
-                c.covered_cells, c.total_cells, c.fraction, c.at_sim_s
+                "coverage     {} of {} reachable cells of G' ({:.4}); free ground {} of {} cells of G ({:.4}); at t = {:.2} s",
+                c.covered_cells,
+                c.total_cells,
+                c.fraction,
+                c.free_cells_covered,
+                c.free_cells,
+                c.fraction_of_free,
+                c.at_sim_s
             );
         }
         None => {
