@@ -13,7 +13,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 /// The plan file of DESIGN.md section 5: per UAV the route in metres (field frame),
-/// its critical nodes, length, energy and covered cells; and the planning time.
+/// its critical nodes, length, energy and covered cells; the planning time; the
+/// covered shares of the reachable cells and of the field's free ground.
 #[derive(Debug, Serialize)]
 pub struct PlanFile {
     /// Scenario name.
@@ -44,6 +45,12 @@ pub struct PlanFile {
     pub cells_covered: usize,
     /// covered / to cover.
     pub coverage_fraction: f64,
+    /// The field's free ground: free cells of G (the margin band included).
+    pub free_cells: u64,
+    /// Of those, cells whose centre lies within half a swath of some route.
+    pub free_cells_covered: u64,
+    /// free_cells_covered / free_cells (docs/CONVENTIONS.md).
+    pub coverage_fraction_of_free: f64,
     /// Region work max / min.
     pub imbalance: f64,
     /// One entry per UAV with a route.
@@ -115,6 +122,7 @@ pub fn plan_file(
     plan: &FleetPlan,
     planning_time_s: f64,
 ) -> PlanFile {
+    let free_ground = plan.free_ground(&input.grid, input.coverage.swath_width_m);
     PlanFile {
         scenario: name.to_string(),
         geo: geo.copied(),
@@ -140,6 +148,9 @@ pub fn plan_file(
         cells_to_cover: plan.cells_to_cover,
         cells_covered: plan.cells_covered,
         coverage_fraction: plan.coverage_fraction,
+        free_cells: free_ground.free_cells,
+        free_cells_covered: free_ground.covered_cells,
+        coverage_fraction_of_free: free_ground.fraction(),
         imbalance: plan.partition_stats.imbalance,
         uavs: plan
             .uavs
@@ -213,13 +224,16 @@ pub fn run(args: &PlanArgs) -> Result<ExitCode> {
     }
     let written = write_missions(args, &scenario, &input, &plan)?;
     println!(
-        "{}: {} UAV routes in {:.2} s; {} of {} cells covered ({:.4}); total {:.1} m = {:.3} x the lower bound {:.1} m; imbalance {:.4}",
+        "{}: {} UAV routes in {:.2} s; {} of {} reachable cells of G' covered ({:.4}), free ground {} of {} cells of G ({:.4}); total {:.1} m = {:.3} x the lower bound {:.1} m; imbalance {:.4}",
         scenario.name(),
         file.uavs.len(),
         elapsed,
         file.cells_covered,
         file.cells_to_cover,
         file.coverage_fraction,
+        file.free_cells_covered,
+        file.free_cells,
+        file.coverage_fraction_of_free,
         file.total_length_m,
         file.coverage_ratio,
         file.coverage_lower_bound_m,

@@ -21,6 +21,7 @@ use crate::turn::TurnLimit;
 use field_model::energy::EnergyModel;
 use field_model::morphology::{RefineParams, Refinement, refine};
 use field_model::{Cell, Grid, Point};
+use protocol::msg::FreeGround;
 use serde::{Deserialize, Serialize};
 
 /// What the fleet is asked to do.
@@ -261,6 +262,28 @@ pub struct FleetPlan {
     pub cells_covered: usize,
     /// `cells_covered / cells_to_cover`.
     pub coverage_fraction: f64,
+}
+
+impl FleetPlan {
+    /// The field's free ground its routes see: the free cells of `g` (G, the field
+    /// the plan was made on, not G') and of those the ones whose centre lies within
+    /// `swath_width_m / 2` of some route. Unlike [`FleetPlan::cells_covered`] it
+    /// counts the margin band around obstacles, which routes keep out of but swaths
+    /// reach into (docs/CONVENTIONS.md, "What covered means").
+    pub fn free_ground(&self, g: &Grid, swath_width_m: f64) -> FreeGround {
+        let mut seen = vec![false; g.len()];
+        for u in &self.uavs {
+            field_model::geometry::mark_swath(g, &u.route, swath_width_m, &mut seen);
+        }
+        let mut ground = FreeGround::default();
+        for (i, seen) in seen.into_iter().enumerate() {
+            if g.is_free_index(i) {
+                ground.free_cells += 1;
+                ground.covered_cells += u64::from(seen);
+            }
+        }
+        ground
+    }
 }
 
 /// Progress of a planning call, for a progress bar.
