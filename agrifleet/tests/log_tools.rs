@@ -169,6 +169,120 @@ fn inspect_prints_topics_outcome_and_draws_the_flight() {
     assert_eq!(v["wire_messages"], report["messages_logged"]);
 }
 
+/// The orchard's swaths fly the middle of 8 m alleys: the gaps between trees (sealed
+/// in G') and the margin band along the rows are free ground no route enters and a
+/// 5 m swath only partly reaches. `up`, `inspect` and `plan` state that share beside
+/// the reachable one, the same figures, and the free ground is the known field's.
+#[test]
+fn inspect_and_plan_state_the_share_of_free_ground_beside_the_reachable_share() {
+    let dir = tempdir();
+    let out = run(
+        dir.path(),
+        &[
+            "up",
+            "--time-factor",
+            "inf",
+            "02_small_orchard",
+            "--log",
+            "fleet.mcap",
+            "--report",
+            "report.json",
+            "--logs-dir",
+            "logs",
+        ],
+        Duration::from_secs(300),
+    );
+    assert!(out.success(), "{}\n{}", out.stdout, out.stderr);
+    let report = report_json(&dir);
+    let free = report["free_cells"].as_u64().expect("free cells");
+    let seen = report["free_cells_covered"]
+        .as_u64()
+        .expect("covered free cells");
+    let of_free = report["coverage_fraction_of_free"]
+        .as_f64()
+        .expect("a share");
+    assert!(out.stdout.contains(&format!(
+        "free ground {of_free:.4} of {free} free cells of G ({seen} covered)"
+    )));
+
+    // The free ground is the known field's free cells at the start.
+    let scenario = scenarios::find_shipped("02_small_orchard")
+        .expect("shipped")
+        .load()
+        .expect("loads");
+    let g = scenario.known_field().occupancy_at(0.0);
+    assert_eq!(free, g.free_count() as u64);
+    // What of it the agents' telemetry says their swaths reached, read from the log.
+    let log = LogReader::open(dir.path().join("fleet.mcap")).expect("the log opens");
+    let mut reached = vec![false; g.len()];
+    for m in log.messages().expect("readable") {
+        if let Body::Telemetry(t) = m.expect("decodes").envelope.body {
+            for [x, y] in t.covered.cells_within(g.width(), g.height()) {
+                reached[g.index(field_model::Cell::new(x, y))] = true;
+            }
+        }
+    }
+    let reached_free = g.cells().filter(|c| reached[g.index(*c)] && g.is_free(*c));
+    assert_eq!(reached_free.count() as u64, seen);
+    assert_eq!(of_free, seen as f64 / free as f64);
+    // All reachable cells, four in five of the free ground (0.81 at this writing).
+    assert_eq!(report["coverage_fraction"], 1.0);
+    assert!((0.75..0.9).contains(&of_free), "{of_free}");
+    assert!(seen > report["cells_covered"].as_u64().expect("covered"));
+
+    let out = run(
+        dir.path(),
+        &["inspect", "fleet.mcap", "--json"],
+        Duration::from_secs(60),
+    );
+    assert!(out.success(), "{}", out.stderr);
+    let v: serde_json::Value = serde_json::from_str(&out.stdout).expect("inspect --json is JSON");
+    let c = &v["coverage"];
+    assert_eq!(c["fraction"], 1.0);
+    assert_eq!(c["free_cells"], free);
+    assert_eq!(c["free_cells_covered"], seen);
+    assert_eq!(c["fraction_of_free"], of_free);
+    assert_eq!(
+        v["mission"]["summary"]["coverage_fraction_of_free"],
+        of_free
+    );
+    let out = run(
+        dir.path(),
+        &["inspect", "fleet.mcap"],
+        Duration::from_secs(60),
+    );
+    let line = format!(
+        "coverage     {} of {} reachable cells of G' (1.0000); free ground {seen} of {free} cells of G ({of_free:.4})",
+        report["cells_covered"], report["cells_to_cover"]
+    );
+    assert!(
+        out.stdout.contains(&line),
+        "{line:?} missing from:\n{}",
+        out.stdout
+    );
+    assert!(out.stdout.contains(&format!("(free ground {of_free:.4})")));
+
+    // The planned routes, before smoothing, over the same free ground.
+    let out = run(
+        dir.path(),
+        &["plan", "02_small_orchard", "--out", "plan.json", "-q"],
+        Duration::from_secs(120),
+    );
+    assert!(out.success(), "{}\n{}", out.stdout, out.stderr);
+    let plan: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("plan.json")).expect("plan.json"),
+    )
+    .expect("plan JSON");
+    assert_eq!(plan["free_cells"], free);
+    assert_eq!(plan["coverage_fraction"], 1.0);
+    let planned = plan["coverage_fraction_of_free"].as_f64().expect("a share");
+    assert!((0.75..0.9).contains(&planned), "{planned}");
+    assert!(out.stdout.contains(&format!(
+        "free ground {} of {free} cells of G ({planned:.4})",
+        plan["free_cells_covered"]
+    )));
+}
+
 /// uav-0's distance flown, as the report says.
 fn report_json(dir: &tempfile::TempDir) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).expect("report"))
