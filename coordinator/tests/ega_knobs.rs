@@ -22,6 +22,25 @@ const TURN: TurnLimit = TurnLimit {
     cell_size_m: 1.0,
 };
 
+/// The coverage setup of these tests: start in the south-west corner, no
+/// uncertainty.
+fn setup<'a>(
+    gp: &'a Grid,
+    region: &'a RegionMask,
+    energy: &'a EnergyModel,
+    fitness: &'a FuzzyFitness,
+) -> CoverageSetup<'a> {
+    CoverageSetup {
+        gp,
+        region,
+        start: Point::new(0.5, 0.5),
+        energy,
+        turn: TURN,
+        fitness,
+        uncertainty: None,
+    }
+}
+
 /// A 36 m x 30 m open field: five 36 m swaths at 6 m, short enough to be skipped.
 fn open_field() -> (Grid, RegionMask) {
     let g = Grid::new(36, 30, 1.0).expect("grid");
@@ -37,15 +56,7 @@ fn run(
     seed: u64,
 ) -> (CoverageChromosome, f64, Option<f64>) {
     let e = EnergyModel::default();
-    let setup = CoverageSetup {
-        gp: g,
-        region: r,
-        start: Point::new(0.5, 0.5),
-        energy: &e,
-        turn: TURN,
-        fitness,
-        uncertainty: None,
-    };
+    let setup = setup(g, r, &e, fitness);
     let params = CoverageParams {
         swath_width_m: 6.0,
         candidate_angles: vec![0.0],
@@ -67,15 +78,7 @@ fn mutation_and_crossover_rates_start_from_the_given_ones() {
     let r = RegionMask::from_cells(&cells);
     let e = EnergyModel::default();
     let f = FuzzyFitness::default();
-    let setup = CoverageSetup {
-        gp: &g,
-        region: &r,
-        start: Point::new(0.5, 0.5),
-        energy: &e,
-        turn: TURN,
-        fitness: &f,
-        uncertainty: None,
-    };
+    let setup = setup(&g, &r, &e, &f);
     let params = CoverageParams {
         swath_width_m: 3.0,
         ..Default::default()
@@ -177,15 +180,7 @@ fn a_plan_sees_every_cell_its_swaths_see_and_never_loses_to_its_seed() {
         w_area: 0.0,
         ..Default::default()
     };
-    let setup = CoverageSetup {
-        gp: &g,
-        region: &r,
-        start: Point::new(0.5, 0.5),
-        energy: &e,
-        turn: TURN,
-        fitness: &f,
-        uncertainty: None,
-    };
+    let setup = setup(&g, &r, &e, &f);
     let params = CoverageParams {
         swath_width_m: 4.0,
         skip_swaths: true,
@@ -224,15 +219,7 @@ fn a_skipped_swath_whose_cells_go_unseen_is_flown_again() {
     let (g, r) = open_field();
     let e = EnergyModel::default();
     let f = FuzzyFitness::default();
-    let setup = CoverageSetup {
-        gp: &g,
-        region: &r,
-        start: Point::new(0.5, 0.5),
-        energy: &e,
-        turn: TURN,
-        fitness: &f,
-        uncertainty: None,
-    };
+    let setup = setup(&g, &r, &e, &f);
     let params = CoverageParams {
         swath_width_m: 6.0,
         candidate_angles: vec![0.0],
