@@ -349,24 +349,49 @@ pub fn turning_points(points: &[Point], tol_rad: f64) -> Vec<usize> {
 /// occupancy. `seen` holds one flag per cell, row-major, or this panics.
 pub fn mark_swath(grid: &Grid, points: &[Point], swath_width_m: f64, seen: &mut [bool]) {
     assert_eq!(seen.len(), grid.len(), "one flag per cell of the grid");
-    let r = 0.5 * swath_width_m;
-    let s = grid.cell_size();
-    let (w, h) = (i64::from(grid.width()), i64::from(grid.height()));
     let lone = (points.len() == 1).then(|| (points[0], points[0]));
     let segments = points.windows(2).map(|p| (p[0], p[1])).chain(lone);
     for (a, b) in segments {
-        // Cells whose centre may lie within r of the segment's bounding box.
-        let x0 = (((a.x.min(b.x) - r) / s - 0.5).floor() as i64).max(0);
-        let y0 = (((a.y.min(b.y) - r) / s - 0.5).floor() as i64).max(0);
-        let x1 = (((a.x.max(b.x) + r) / s - 0.5).ceil() as i64).min(w - 1);
-        let y1 = (((a.y.max(b.y) + r) / s - 0.5).ceil() as i64).min(h - 1);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let c = Cell::new(x as u32, y as u32);
-                let i = grid.index(c);
-                if !seen[i] && point_segment_distance(grid.cell_center(c), a, b) <= r {
-                    seen[i] = true;
-                }
+        for_each_swath_cell(
+            grid,
+            a,
+            b,
+            swath_width_m,
+            &mut *seen,
+            |seen, i| !seen[i],
+            |seen, _, i| seen[i] = true,
+        );
+    }
+}
+
+/// Calls `mark(state, cell, index)` for every cell of `grid` whose centre lies within
+/// `swath_width_m / 2` of segment `ab` (the covering rule of docs/CONVENTIONS.md),
+/// row by row, skipping the distance test for cells `wanted(state, index)` turns down
+/// (those already marked). The one scan behind an agent's covered cells and
+/// [`mark_swath`].
+pub fn for_each_swath_cell<S: ?Sized>(
+    grid: &Grid,
+    a: Point,
+    b: Point,
+    swath_width_m: f64,
+    state: &mut S,
+    wanted: impl Fn(&S, usize) -> bool,
+    mut mark: impl FnMut(&mut S, Cell, usize),
+) {
+    let r = 0.5 * swath_width_m;
+    let s = grid.cell_size();
+    let (w, h) = (i64::from(grid.width()), i64::from(grid.height()));
+    // Cells whose centre may lie within r of the segment's bounding box.
+    let x0 = (((a.x.min(b.x) - r) / s - 0.5).floor() as i64).max(0);
+    let y0 = (((a.y.min(b.y) - r) / s - 0.5).floor() as i64).max(0);
+    let x1 = (((a.x.max(b.x) + r) / s - 0.5).ceil() as i64).min(w - 1);
+    let y1 = (((a.y.max(b.y) + r) / s - 0.5).ceil() as i64).min(h - 1);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let c = Cell::new(x as u32, y as u32);
+            let i = grid.index(c);
+            if wanted(state, i) && point_segment_distance(grid.cell_center(c), a, b) <= r {
+                mark(state, c, i);
             }
         }
     }

@@ -67,26 +67,18 @@ impl Agent {
         {
             return;
         }
-        let g = &self.known;
-        let s = g.cell_size();
-        let r = 0.5 * self.config.swath_width_m;
-        let x0 = (((a.x.min(b.x) - r) / s - 0.5).floor() as i64).max(0);
-        let y0 = (((a.y.min(b.y) - r) / s - 0.5).floor() as i64).max(0);
-        let x1 = (((a.x.max(b.x) + r) / s - 0.5).ceil() as i64).min(g.width() as i64 - 1);
-        let y1 = (((a.y.max(b.y) + r) / s - 0.5).ceil() as i64).min(g.height() as i64 - 1);
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let c = Cell::new(x as u32, y as u32);
-                let i = g.index(c);
-                if self.covered[i / 64] >> (i % 64) & 1 == 1 {
-                    continue;
-                }
-                if point_segment_distance(g.cell_center(c), a, b) <= r {
-                    self.covered[i / 64] |= 1 << (i % 64);
-                    self.pending_covered.push(c);
-                }
-            }
-        }
+        field_model::geometry::for_each_swath_cell(
+            &self.known,
+            a,
+            b,
+            self.config.swath_width_m,
+            &mut (&mut self.covered, &mut self.pending_covered),
+            |(covered, _), i| covered[i / 64] >> (i % 64) & 1 == 0,
+            |(covered, pending), c, i| {
+                covered[i / 64] |= 1 << (i % 64);
+                pending.push(c);
+            },
+        );
     }
 
     /// Whether cell `c` has been covered.

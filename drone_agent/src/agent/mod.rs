@@ -62,7 +62,7 @@ use crate::idstar::{
 use crate::sim::flight::{self, FlightParams, StepOutcome, UavState};
 use crate::sim::sensor::{self, SensorParams, SensorReading, TrueWorld};
 use crate::trajectory::Trajectory;
-use field_model::geometry::{Point, Vector, angle_between, point_segment_distance};
+use field_model::geometry::{Point, Vector, angle_between};
 use field_model::{Cell, Grid};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
