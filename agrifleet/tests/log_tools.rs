@@ -13,23 +13,28 @@ use common::run;
 
 /// Flies scenario 01 with `agrifleet up --time-factor inf` in `dir`; returns the log.
 fn fly(dir: &Path) -> PathBuf {
-    let out = run(
-        dir,
-        &[
-            "up",
-            "--time-factor",
-            "inf",
-            "01_single_uav_open_field",
-            "--log",
-            "fleet.mcap",
-            "--report",
-            "report.json",
-            "--logs-dir",
-            "logs",
-            "-q",
-        ],
-        Duration::from_secs(180),
-    );
+    fly_scenario(dir, "01_single_uav_open_field", true).0
+}
+
+/// Flies a shipped scenario with `agrifleet up --time-factor inf` in `dir`, writing
+/// `fleet.mcap` and `report.json`; returns the log and what `up` printed.
+fn fly_scenario(dir: &Path, scenario: &str, quiet: bool) -> (PathBuf, common::Output) {
+    let mut args = vec![
+        "up",
+        "--time-factor",
+        "inf",
+        scenario,
+        "--log",
+        "fleet.mcap",
+        "--report",
+        "report.json",
+        "--logs-dir",
+        "logs",
+    ];
+    if quiet {
+        args.push("-q");
+    }
+    let out = run(dir, &args, Duration::from_secs(300));
     assert!(
         out.success(),
         "the flight failed\nstdout:\n{}\nstderr:\n{}",
@@ -38,7 +43,7 @@ fn fly(dir: &Path) -> PathBuf {
     );
     let log = dir.join("fleet.mcap");
     assert!(log.exists(), "no log written");
-    log
+    (log, out)
 }
 
 fn tempdir() -> tempfile::TempDir {
@@ -176,23 +181,7 @@ fn inspect_prints_topics_outcome_and_draws_the_flight() {
 #[test]
 fn inspect_and_plan_state_the_share_of_free_ground_beside_the_reachable_share() {
     let dir = tempdir();
-    let out = run(
-        dir.path(),
-        &[
-            "up",
-            "--time-factor",
-            "inf",
-            "02_small_orchard",
-            "--log",
-            "fleet.mcap",
-            "--report",
-            "report.json",
-            "--logs-dir",
-            "logs",
-        ],
-        Duration::from_secs(300),
-    );
-    assert!(out.success(), "{}\n{}", out.stdout, out.stderr);
+    let (_, out) = fly_scenario(dir.path(), "02_small_orchard", false);
     let report = report_json(&dir);
     let free = report["free_cells"].as_u64().expect("free cells");
     let seen = report["free_cells_covered"]

@@ -733,7 +733,12 @@ impl<'a> CoverageProblem<'a> {
         }
         let mut best = self.evaluate(&c);
         let mut violation = self.measures(&c).0.violation;
-        let mut try_keep = |cand: CoverageChromosome, c: &mut CoverageChromosome| {
+        // Keeps `genes` (with `c`'s skips) in `c` if the move is an improvement.
+        let mut try_keep = |genes: Vec<(u32, bool)>, c: &mut CoverageChromosome| {
+            let cand = CoverageChromosome {
+                genes,
+                skipped: c.skipped.clone(),
+            };
             let e = self.evaluate(&cand);
             if !(ega::better(&e, &best) && e.fitness > best.fitness + 1e-12) {
                 return false;
@@ -784,11 +789,7 @@ impl<'a> CoverageProblem<'a> {
                                 if genes == c.genes {
                                     continue;
                                 }
-                                let cand = CoverageChromosome {
-                                    genes,
-                                    skipped: c.skipped.clone(),
-                                };
-                                if try_keep(cand, &mut c) {
+                                if try_keep(genes, &mut c) {
                                     done = true;
                                     break 'targets;
                                 }
@@ -818,11 +819,7 @@ impl<'a> CoverageProblem<'a> {
                     } else {
                         continue;
                     }
-                    let cand = CoverageChromosome {
-                        genes,
-                        skipped: c.skipped.clone(),
-                    };
-                    if try_keep(cand, &mut c) {
+                    if try_keep(genes, &mut c) {
                         moved = true;
                         break;
                     }
