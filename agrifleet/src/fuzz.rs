@@ -1046,6 +1046,7 @@ impl Gen {
                         velocity: [self.any_f64(), self.any_f64()],
                         position: [self.any_f64(), self.any_f64()],
                         track: self.rng.random(),
+                        height_m: self.rng.random_bool(0.5).then(|| self.any_f64()),
                     }
                 },
             }

@@ -307,6 +307,12 @@ pub struct UavFigures {
     /// When the coordinator re-admitted it (a restarted agent, or one given up and
     /// back), from the coordinator's welcomes back.
     pub readmitted: Vec<Readmission>,
+    /// The altitude of its first telemetry, metres: the one the mission is flown at.
+    pub flight_altitude_m: Option<f64>,
+    /// The highest altitude in its telemetry, metres.
+    pub max_altitude_m: Option<f64>,
+    /// Times its telemetry left the flight altitude upward: climbs over machinery.
+    pub climbs: u64,
 }
 
 /// The coordinator re-admitting a UAV to the mission under way.
@@ -708,6 +714,17 @@ pub fn inspect(log: &LoadedLog) -> Inspection {
             Body::Telemetry(t) => {
                 let u = uavs.entry(t.uav).or_default();
                 u.telemetry_messages += 1;
+                let flight = *u.flight_altitude_m.get_or_insert(t.altitude_m);
+                let was_up = last_telemetry
+                    .get(&t.uav)
+                    .is_some_and(|p| p.altitude_m > flight);
+                if t.altitude_m > flight && !was_up {
+                    u.climbs += 1;
+                }
+                u.max_altitude_m = Some(
+                    u.max_altitude_m
+                        .map_or(t.altitude_m, |a| a.max(t.altitude_m)),
+                );
                 let before = last_telemetry.insert(t.uav, t).map(|p| p.state);
                 let failsafe = |s: FlightState| {
                     matches!(
@@ -1157,6 +1174,20 @@ pub fn to_text(r: &Inspection) -> String {
                 .map_or("-".to_string(), |c| format!("{c:.2}")),
             u.telemetry_messages
         );
+    }
+    if r.uavs.iter().any(|u| u.climbs > 0) {
+        s.push_str("\nclimbs over machinery (the last resort, docs/SAFETY.md)\n");
+        for u in r.uavs.iter().filter(|u| u.climbs > 0) {
+            let _ = writeln!(
+                s,
+                "  uav-{:<3} {} climb{}, up to {:.2} m (flies at {:.2} m)",
+                u.uav,
+                u.climbs,
+                if u.climbs == 1 { "" } else { "s" },
+                u.max_altitude_m.unwrap_or(f64::NAN),
+                u.flight_altitude_m.unwrap_or(f64::NAN)
+            );
+        }
     }
     if r.uavs.iter().any(|u| !u.failsafe.is_empty()) {
         s.push_str("\nfailsafe (the coordinator was lost)\n");

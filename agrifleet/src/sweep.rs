@@ -46,6 +46,10 @@ pub struct SafetyArgs {
     /// starts left to the coordinator, as scripts/orchard-sweep.sh flies it (24 fleets).
     #[arg(long)]
     pub shipped: bool,
+    /// Fly every fleet without the climb over machinery: the scenario's
+    /// `fleet.max_altitude_m` is left out, so no UAV leaves its flight altitude.
+    #[arg(long)]
+    pub no_climb: bool,
     /// Fleets flown at once, one thread each [default: the available cores].
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -199,7 +203,20 @@ fn fleets(args: &SafetyArgs) -> Result<Vec<SweepFleet>> {
             });
         }
     }
+    if args.no_climb {
+        for f in &mut out {
+            f.text = without_climb(&f.text);
+        }
+    }
     Ok(out)
+}
+
+/// A scenario's text without its `fleet.max_altitude_m`: its UAVs never climb.
+fn without_climb(text: &str) -> String {
+    text.lines()
+        .filter(|l| !l.trim_start().starts_with("max_altitude_m"))
+        .map(|l| format!("{l}\n"))
+        .collect()
 }
 
 /// The generated fleet of sweep seed `seed`.

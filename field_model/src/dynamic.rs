@@ -83,6 +83,10 @@ pub struct Equipment {
     pub start_s: f64,
     /// Repetition.
     pub repeat: Repeat,
+    /// Height of its top above the ground, metres; `None` when unknown, which the
+    /// fleet takes as taller than any altitude a UAV may climb to.
+    #[serde(default)]
+    pub height_m: Option<f64>,
 }
 
 impl Equipment {
@@ -446,6 +450,7 @@ mod tests {
             speed_mps: 1.0,
             start_s: 5.0,
             repeat: Repeat::Once,
+            height_m: None,
         });
         assert!(f.event_obstacles_at(4.0).is_empty());
         assert_eq!(f.event_obstacles_at(5.0), vec![Cell::new(0, 5)]);
@@ -470,6 +475,7 @@ mod tests {
             speed_mps: 2.0,
             start_s: 0.0,
             repeat: Repeat::PingPong,
+            height_m: None,
         };
         let (p, v) = e.state_at(7.0).unwrap();
         assert!((p.x - 6.0).abs() < 1e-9 && v.x < 0.0);

@@ -12,7 +12,12 @@
 //! refuse one.
 //!
 //! The fleet is 02's (6 m/s cruise, 10 m sensor, 5 m swath, 1.5 m margin, 4 m above
-//! ground) and the machines are unknown to the coordinator, as 02's tractor is. The
+//! ground, allowed up to [`MAX_ALTITUDE_M`] over a machine) and the machines are
+//! unknown to the coordinator, as 02's tractor is. Every machine is 4 to 6 m tall:
+//! never below the flight altitude, so at that altitude the judged clearance is the
+//! plane's, as it was before machines had heights; a UAV is above one only by
+//! climbing. The heights come from a stream of their own, so the rest of a fleet is
+//! the one its seed gave before they were drawn. The
 //! EGA is tuned small (population 30, 60 generations) so that a fleet flies in
 //! seconds: the sweep judges the agents' safety, not the plan's length.
 
@@ -31,6 +36,15 @@ const CRUISE_MPS: f64 = 6.0;
 
 /// The fleet's swath, metres (02's).
 const SWATH_M: f64 = 5.0;
+
+/// The fleet's flight altitude, metres above ground (02's).
+pub const ALTITUDE_M: f64 = 4.0;
+
+/// The highest a UAV may climb over a machine, metres above ground.
+pub const MAX_ALTITUDE_M: f64 = 15.0;
+
+/// Mixed into the sweep seed for the machines' heights, drawn apart from the rest.
+const HEIGHT_STREAM: u64 = 0x6865_6967_6874;
 
 /// Step along a route at which its footprint is checked, metres.
 const ROUTE_SAMPLE_M: f64 = 0.25;
@@ -125,6 +139,9 @@ pub struct RandomFleet {
     /// The mission's time limit, simulated seconds: ten times the time the fleet needs
     /// to fly the coverage lower bound at cruise speed, at least 900 s.
     pub max_sim_s: f64,
+    /// The highest a UAV may climb over a machine, metres ([`MAX_ALTITUDE_M`];
+    /// [`ALTITUDE_M`] forbids climbing).
+    pub max_altitude_m: f64,
 }
 
 impl RandomFleet {
@@ -153,9 +170,13 @@ impl RandomFleet {
             Layout::OpenField => 1.0,
         };
         let shapes: Vec<Shape> = obstacles.iter().flat_map(Obstacle::copies).collect();
-        let machines = (0..rng.random_range(1..=3usize))
+        let mut machines: Vec<Equipment> = (0..rng.random_range(1..=3usize))
             .map(|i| draw_machine(&mut rng, i, size, &layout, &shapes))
             .collect();
+        let mut heights = ChaCha8Rng::seed_from_u64(seed ^ HEIGHT_STREAM);
+        for m in &mut machines {
+            m.height_m = Some(pick(&mut heights, ALTITUDE_M, ALTITUDE_M + 2.0, 0.1));
+        }
         let uavs = rng.random_range(3..=10usize);
         let wind_mps = [
             pick(&mut rng, -1.5, 1.5, 0.1),
@@ -173,6 +194,7 @@ impl RandomFleet {
             wind_mps,
             scenario_seed: rng.random_range(0..1_000_000u64),
             max_sim_s: max_sim_s(size, uavs),
+            max_altitude_m: MAX_ALTITUDE_M,
         }
     }
 
@@ -237,10 +259,12 @@ impl RandomFleet {
             t,
             "[fleet]\ncount = {}\ncruise_speed_mps = {}\nmax_turn_deg = 90.0\n\
              sensor_radius_m = 10.0\nswath_width_m = {}\nbattery_wh = 150.0\n\
-             safety_margin_m = 1.5\naltitude_m = 4.0\n",
+             safety_margin_m = 1.5\naltitude_m = {}\nmax_altitude_m = {}\n",
             self.uavs,
             num(CRUISE_MPS),
-            num(SWATH_M)
+            num(SWATH_M),
+            num(ALTITUDE_M),
+            num(self.max_altitude_m)
         );
         let _ = writeln!(
             t,
@@ -539,6 +563,7 @@ fn draw_machine(
         speed_mps,
         start_s,
         repeat,
+        height_m: None,
     };
     for _ in 0..ROUTE_TRIES {
         machine.route = match layout {
@@ -690,9 +715,12 @@ fn machine_toml(m: &Equipment) -> String {
         .iter()
         .map(|p| format!("[{}, {}]", num(p.x), num(p.y)))
         .collect();
+    let height = m
+        .height_m
+        .map_or(String::new(), |h| format!("height_m = {}\n", num(h)));
     format!(
         "[[equipment]]\nname = \"{}\"\nfootprint = {{ {} }}\nroute = [{}]\n\
-         speed_mps = {}\nstart_s = {}\nrepeat = \"{}\"\n",
+         speed_mps = {}\nstart_s = {}\nrepeat = \"{}\"\n{height}",
         m.name,
         shape_keys(&m.footprint, ", "),
         route.join(", "),

@@ -249,6 +249,7 @@ fn body() -> impl Strategy<Value = Body> {
                                 velocity,
                                 position: velocity,
                                 track: reporter,
+                                height_m: Some(velocity[0].abs() + 1.0),
                             },
                         },
                     }

@@ -139,6 +139,7 @@ fn mission(fleet: &FleetId) -> Vec<Envelope> {
                         velocity: [0.5, 0.0],
                         position: [20.5, 3.5],
                         track: 0,
+                        height_m: Some(3.5),
                     },
                 },
             );

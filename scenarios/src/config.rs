@@ -120,6 +120,11 @@ pub struct Fleet {
     pub safety_margin_m: f64,
     /// Flight altitude above ground, metres.
     pub altitude_m: f64,
+    /// Highest altitude a UAV may climb to over moving machinery as a last resort,
+    /// metres above ground; `altitude_m` (no climbing) by default.
+    pub max_altitude_m: f64,
+    /// Climb and descent rate, m/s.
+    pub climb_rate_mps: f64,
     /// Energy model parameters.
     pub energy: EnergyParams,
 }

@@ -195,6 +195,7 @@ pub(crate) struct RawEquipment {
     #[serde(default)]
     pub repeat: RawRepeat,
     pub known: Option<bool>,
+    pub height_m: Option<f64>,
 }
 
 #[derive(Deserialize, Debug)]
@@ -226,6 +227,8 @@ pub(crate) struct RawFleet {
     pub battery_wh: Option<f64>,
     pub safety_margin_m: Option<f64>,
     pub altitude_m: Option<f64>,
+    pub max_altitude_m: Option<f64>,
+    pub climb_rate_mps: Option<f64>,
     #[serde(default)]
     pub energy: crate::config::EnergyParams,
 }

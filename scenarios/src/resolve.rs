@@ -46,6 +46,9 @@ pub const MIN_TURN_DEG: f64 = 1.0;
 /// and coverage is counted per cell, so passes closer than half a cell fly every cell
 /// more than twice; the planning work grows as the inverse of the swath.
 pub const MIN_SWATH_CELLS: f64 = 0.5;
+/// Highest `fleet.max_altitude_m` and `equipment[i].height_m`, metres above ground:
+/// the 120 m (400 ft) ceiling most rules set for small UAS.
+pub const MAX_ALTITUDE_M: f64 = 120.0;
 /// Most work rasterising one equipment footprint may take (it is redone at every
 /// simulation step), in cell tests.
 pub const MAX_FOOTPRINT_WORK: u64 = 100_000;
@@ -651,6 +654,26 @@ fn resolve_fleet(
             ),
         ));
     }
+    let max_altitude = f.max_altitude_m.unwrap_or(altitude);
+    check(
+        src,
+        "fleet.max_altitude_m",
+        max_altitude,
+        max_altitude.is_finite() && max_altitude >= altitude,
+        &format!("must be at least fleet.altitude_m ({altitude} m)"),
+    )?;
+    if f.max_altitude_m.is_some() {
+        at_most(
+            src,
+            "fleet.max_altitude_m",
+            max_altitude,
+            MAX_ALTITUDE_M,
+            "the usual ceiling of small UAS",
+        )?;
+    }
+    let climb_rate = f.climb_rate_mps.unwrap_or(3.0);
+    positive(src, "fleet.climb_rate_mps", climb_rate)?;
+    at_most(src, "fleet.climb_rate_mps", climb_rate, 20.0, "m/s")?;
     let e = &f.energy;
     positive(src, "fleet.energy.cruise_j_per_m", e.cruise_j_per_m)?;
     probability(src, "fleet.energy.induced_fraction", e.induced_fraction)?;
@@ -667,6 +690,8 @@ fn resolve_fleet(
         battery_wh: battery,
         safety_margin_m: margin,
         altitude_m: altitude,
+        max_altitude_m: max_altitude,
+        climb_rate_mps: climb_rate,
         energy: e.clone(),
     })
 }
@@ -887,6 +912,11 @@ fn resolve_equipment(
         positive(src, &speed_key, e.speed_mps)?;
         at_most(src, &speed_key, e.speed_mps, 100.0, "m/s")?;
         non_negative(src, &format!("{prefix}.start_s"), e.start_s)?;
+        if let Some(h) = e.height_m {
+            let key = format!("{prefix}.height_m");
+            positive(src, &key, h)?;
+            at_most(src, &key, h, MAX_ALTITUDE_M, "m")?;
+        }
         let repeat = match e.repeat {
             RawRepeat::Once => Repeat::Once,
             RawRepeat::PingPong => Repeat::PingPong,
@@ -901,6 +931,7 @@ fn resolve_equipment(
                 speed_mps: e.speed_mps,
                 start_s: e.start_s,
                 repeat,
+                height_m: e.height_m,
             },
         });
     }

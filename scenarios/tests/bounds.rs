@@ -165,3 +165,46 @@ fn local_search_passes_and_the_interest_weight_are_bounded() {
     let loaded = Scenario::parse(&text, s.file_name).expect("20 passes load");
     assert_eq!(loaded.planner().ega.local_search, 20);
 }
+
+#[test]
+fn the_climb_keys_are_bounded_and_named() {
+    // 02's tractor and fleet end with the lines the edits below replace.
+    let s = find_shipped("02_small_orchard").expect("a shipped scenario");
+    for (from, to, key) in [
+        (
+            "max_altitude_m = 15.0",
+            "max_altitude_m = 3.0",
+            "fleet.max_altitude_m",
+        ),
+        (
+            "max_altitude_m = 15.0",
+            "max_altitude_m = 121.0",
+            "fleet.max_altitude_m",
+        ),
+        (
+            "max_altitude_m = 15.0",
+            "max_altitude_m = 15.0\nclimb_rate_mps = 0.0",
+            "fleet.climb_rate_mps",
+        ),
+        (
+            "height_m = 4.0\n",
+            "height_m = -1.0\n",
+            "equipment[0].height_m",
+        ),
+    ] {
+        assert!(s.text.contains(from), "02 has `{from}`");
+        let text = s.text.replacen(from, to, 1);
+        let err = Scenario::parse(&text, s.file_name).expect_err(to);
+        assert_eq!(err.key(), Some(key), "{err}");
+        assert!(err.line().is_some(), "{err}");
+    }
+    let loaded = Scenario::parse(s.text, s.file_name).expect("02 loads");
+    let fleet = loaded.fleet();
+    assert_eq!((fleet.altitude_m, fleet.max_altitude_m), (4.0, 15.0));
+    assert_eq!(fleet.climb_rate_mps, 3.0, "the default rate");
+    assert_eq!(loaded.equipment()[0].event.height_m, Some(4.0));
+    // Without the key a fleet never climbs.
+    let text = s.text.replacen("max_altitude_m = 15.0", "", 1);
+    let loaded = Scenario::parse(&text, s.file_name).expect("loads");
+    assert_eq!(loaded.fleet().max_altitude_m, 4.0);
+}

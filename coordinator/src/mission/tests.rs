@@ -383,6 +383,7 @@ fn static_reports_merge_in_reporter_order_and_moving_ones_do_not() {
             velocity: [1.0, 0.0],
             position: [6.5, 9.5],
             track: 1,
+            height_m: None,
         },
     ));
     // An obstacle of the base field cannot be cleared by a report.

@@ -24,6 +24,7 @@ impl Agent {
                     position: m.position,
                     velocity: m.velocity,
                     cells: m.cells.clone(),
+                    height_m: m.height_m,
                 },
                 reading.time_s,
             );
@@ -40,6 +41,7 @@ impl Agent {
                     position: m.position,
                     velocity: m.velocity,
                     cells: m.cells.clone(),
+                    height_m: m.height_m,
                 });
             }
         }
@@ -76,6 +78,7 @@ impl Agent {
                 velocity: m.velocity,
                 cells: m.cells.clone(),
                 radius_m: self.config.idstar.moving_threshold_m(),
+                height_m: m.height_m,
             },
         );
     }

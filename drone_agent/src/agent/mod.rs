@@ -67,10 +67,13 @@ use field_model::{Cell, Grid};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+mod climb;
 mod detour;
 mod flight_step;
 mod map;
 mod right_of_way;
+
+pub use climb::CLIMB_HEADROOM_M;
 
 /// Where a UAV will be along a trajectory, timed by the flight model.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -154,6 +157,8 @@ pub struct MovingSighting {
     pub velocity: Vector,
     /// Footprint cells seen.
     pub cells: Vec<Cell>,
+    /// Height of its top above the ground, metres, if known.
+    pub height_m: Option<f64>,
 }
 
 /// Obstacles a UAV sensed that the map did not know.
@@ -302,6 +307,11 @@ pub struct AgentConfig {
     /// Known scheduled blockings are anticipated this far ahead, seconds; 30.0 by
     /// default (time to fly out of a field that is about to block).
     pub anticipation_s: f64,
+    /// Flight altitude above the ground, metres; 10.0 by default.
+    pub altitude_m: f64,
+    /// Highest altitude the UAV may climb to over moving machinery when nothing else
+    /// keeps it clear, metres; `altitude_m` (never climb) by default.
+    pub max_altitude_m: f64,
 }
 
 impl AgentConfig {
@@ -339,6 +349,8 @@ impl AgentConfig {
             escape_horizon_s: 6.0,
             escape_hold_s: 30.0,
             anticipation_s: 30.0,
+            altitude_m: 10.0,
+            max_altitude_m: 10.0,
         }
     }
 
@@ -371,6 +383,9 @@ impl AgentConfig {
         c.flight.energy = energy;
         c.sensor.range_m = fleet.sensor_radius_m;
         c.swath_width_m = fleet.swath_width_m;
+        c.altitude_m = fleet.altitude_m;
+        c.max_altitude_m = fleet.max_altitude_m;
+        c.flight.climb_rate_mps = fleet.climb_rate_mps;
         c
     }
 
@@ -388,6 +403,14 @@ impl AgentConfig {
         non_negative("escape_horizon_s", self.escape_horizon_s)?;
         non_negative("escape_hold_s", self.escape_hold_s)?;
         non_negative("anticipation_s", self.anticipation_s)?;
+        positive("altitude_m", self.altitude_m)?;
+        if !(self.max_altitude_m.is_finite() && self.max_altitude_m >= self.altitude_m) {
+            return Err(AgentError::InvalidParameter {
+                name: "max_altitude_m",
+                value: self.max_altitude_m,
+                why: "must be at least altitude_m",
+            });
+        }
         let (a, b) = (
             self.flight.min_turn_radius_m,
             self.idstar.smoothing.min_turn_radius_m,
@@ -456,6 +479,10 @@ pub struct Agent {
     anticipated: std::collections::BTreeSet<Cell>,
     /// Flying home on a failsafe: the route is not the coordinator's and covers nothing.
     returning: bool,
+    /// Climbed (or climbing, or coming back down) over moving machinery.
+    climb: Option<climb::Climb>,
+    /// Climbs begun over moving machinery.
+    climbs: u64,
 }
 
 /// When the agent last did what it does periodically, simulated seconds
@@ -530,8 +557,11 @@ impl Agent {
             config.flight.energy.clone(),
         )?;
         let n = known.len();
+        let mut uav = UavState::new(position, heading_rad, &config.flight);
+        uav.altitude_m = config.altitude_m;
+        uav.target_altitude_m = config.altitude_m;
         Ok(Self {
-            uav: UavState::new(position, heading_rad, &config.flight),
+            uav,
             smoother: Smoother::new(config.idstar.smoothing.clone()),
             config,
             planner: std::sync::Arc::new(planner),
@@ -549,6 +579,8 @@ impl Agent {
             escape: None,
             anticipated: std::collections::BTreeSet::new(),
             returning: false,
+            climb: None,
+            climbs: 0,
         })
     }
 
@@ -596,6 +628,12 @@ impl Agent {
         self.uav.battery_j = (self.config.flight.battery_capacity_j - energy_j).max(0.0);
     }
 
+    /// Climbs begun over moving machinery, the last resort when no way out on the
+    /// level was clear.
+    pub fn climbs(&self) -> u64 {
+        self.climbs
+    }
+
     /// Whether it flies home on a failsafe ([`AgentInput::ReturnHome`]).
     pub fn returning(&self) -> bool {
         self.returning
@@ -617,9 +655,10 @@ impl Agent {
     pub fn handle(&mut self, input: AgentInput) -> Vec<AgentOutput> {
         let mut out = Vec::new();
         match input {
-            AgentInput::Plan(plan) => match self.escape.as_mut() {
-                Some(e) => e.pending_plan = Some(plan),
-                None => self.set_plan(plan, &mut out),
+            AgentInput::Plan(plan) => match (self.climb.as_mut(), self.escape.as_mut()) {
+                (Some(c), _) => c.pending_plan = Some(plan),
+                (None, Some(e)) => e.pending_plan = Some(plan),
+                (None, None) => self.set_plan(plan, &mut out),
             },
             AgentInput::Sensed(reading) => self.apply_reading(reading, &mut out),
             AgentInput::Report(report) => {
@@ -656,6 +695,7 @@ impl Agent {
                             velocity: peer.velocity,
                             cells: Vec::new(),
                             radius_m: self.config.idstar.separation.separation_radius_m,
+                            height_m: None,
                         },
                     );
                     changed = true;
@@ -714,9 +754,10 @@ impl Agent {
                     route: vec![home],
                     critical_nodes: Vec::new(),
                 };
-                match self.escape.as_mut() {
-                    Some(e) => e.pending_plan = Some(plan),
-                    None => self.set_plan(plan, &mut out),
+                match (self.climb.as_mut(), self.escape.as_mut()) {
+                    (Some(c), _) => c.pending_plan = Some(plan),
+                    (None, Some(e)) => e.pending_plan = Some(plan),
+                    (None, None) => self.set_plan(plan, &mut out),
                 }
             }
         }
@@ -751,7 +792,9 @@ impl Agent {
             self.check_moving(&mut out);
         }
         // 2. Flee a moving obstacle that would reach the UAV where it holds; retry
-        //    while unsafe.
+        //    while unsafe. Climb over machinery about to reach the UAV when nothing
+        //    on the level keeps it clear; while climbed, hold until it has passed.
+        self.check_climb(&mut out);
         self.check_escape(&mut out);
         if self.state == AgentState::Unsafe
             && now - self.timers.unsafe_try_s >= self.config.unsafe_retry_s

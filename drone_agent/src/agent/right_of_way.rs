@@ -115,6 +115,7 @@ impl Agent {
         if !matches!(self.state, AgentState::Flying | AgentState::Replanning)
             || self.tracked.is_empty()
             || self.escape.is_some()
+            || self.climb.is_some()
         {
             return;
         }
@@ -248,6 +249,9 @@ impl Agent {
     /// (unsafe, done or idle); while escaping, re-plans the escape when its trajectory
     /// ahead no longer keeps clear of the predictions or of the static map.
     pub(super) fn check_escape(&mut self, out: &mut Vec<AgentOutput>) {
+        if self.climb.is_some() {
+            return;
+        }
         let threats = self.threats();
         let cell = self.known.cell_size();
         let span = self.config.escape_horizon_s;
@@ -400,6 +404,9 @@ impl Agent {
             &|p| map.clearance_m(p) >= goal_clearance,
         );
         let Some(path) = found else {
+            if self.try_climb(threats, "climbing over a moving obstacle: no escape", out) {
+                return true;
+            }
             if let Some(e) = self.escape.as_mut() {
                 e.planned_s = self.time_s;
             }
@@ -515,6 +522,9 @@ impl Agent {
     }
 
     pub(super) fn retry_unsafe(&mut self, out: &mut Vec<AgentOutput>) {
+        if self.climb.is_some() {
+            return;
+        }
         self.timers.unsafe_try_s = self.time_s;
         let Some(b) = self.plan.as_ref().and_then(|p| p.pending_block) else {
             return;

@@ -258,6 +258,7 @@ mod tests {
                 Cell::new(10, 4),
             ],
             radius_m: 2.5,
+            height_m: None,
         };
         (g, d, tractor)
     }
@@ -337,6 +338,7 @@ mod tests {
             velocity: Vector::new(0.0, 0.0),
             cells: Vec::new(),
             radius_m: 8.0,
+            height_m: None,
         };
         let at = Point::new(45.35, 40.6);
         let q = EscapeQuery {
@@ -367,6 +369,7 @@ mod tests {
             velocity: Vector::new(3.0, 0.0),
             cells: Vec::new(),
             radius_m: 3.0,
+            height_m: None,
         };
         let at = Point::new(22.5, 10.5);
         let q = EscapeQuery {
@@ -407,6 +410,7 @@ mod tests {
             velocity: Vector::new(6.0, 0.0),
             cells: Vec::new(),
             radius_m: 3.0,
+            height_m: None,
         };
         let q = EscapeQuery {
             start_delay_s: 0.0,

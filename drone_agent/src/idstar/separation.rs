@@ -95,6 +95,10 @@ pub struct TrackedObstacle {
     /// Keep this far from every predicted position (UAV) or footprint square
     /// (equipment), metres.
     pub radius_m: f64,
+    /// Height of a machine's top above the ground, metres, if known (`None` for a
+    /// UAV, and for a machine of unknown height: nothing may climb over those).
+    #[serde(default)]
+    pub height_m: Option<f64>,
 }
 
 /// One cell of a [`DynamicLayer`].
@@ -259,6 +263,7 @@ mod tests {
             velocity: Vector::new(4.0, 0.0),
             cells: vec![],
             radius_m: 2.0,
+            height_m: None,
         };
         let l0 = DynamicLayer::build(&g, std::slice::from_ref(&peer), 10.0, &params, &|_| 1.0);
         let at = |x: u32, y: u32| l0.get(g.index(Cell::new(x, y))).map(|c| c.violation_m);

@@ -67,11 +67,13 @@ pub(super) fn report_input(
                 velocity,
                 position,
                 track,
+                height_m,
             } => vec![MovingSighting {
                 name: equipment_name(names, track),
                 position: pt(position),
                 velocity: Vector::new(velocity[0], velocity[1]),
                 cells: cells_of(&r.added, gw, gh),
+                height_m,
             }],
         },
     })
@@ -126,6 +128,7 @@ pub(super) fn emit(
                                 velocity: [m.velocity.x, m.velocity.y],
                                 position: arr(m.position),
                                 track: equipment_track(names, &m.name),
+                                height_m: m.height_m,
                             },
                         },
                     )?;
@@ -182,7 +185,6 @@ pub(super) fn telemetry(
     agent: &Agent,
     metrics: &TrackMetrics,
     covered: Vec<Cell>,
-    altitude_m: f64,
     state: Option<FlightState>,
     step: Option<StepDone>,
 ) -> Telemetry {
@@ -191,7 +193,7 @@ pub(super) fn telemetry(
     Telemetry {
         uav: t.uav,
         position: arr(t.position),
-        altitude_m,
+        altitude_m: u.altitude_m,
         velocity: [t.velocity.x, t.velocity.y],
         heading_rad: t.heading_rad,
         battery: t.battery_fraction.clamp(0.0, 1.0),

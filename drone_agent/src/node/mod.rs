@@ -161,7 +161,6 @@ pub struct AgentNode {
     sent: Sent,
     /// Flight simulation sub-step, seconds.
     sub_step_s: f64,
-    altitude_m: f64,
     /// How far the true clearance is measured, metres.
     clearance_range_m: f64,
     next_tick: u64,
@@ -286,7 +285,6 @@ impl AgentNode {
             stamper: Stamper::new(fleet, &sender::uav(uav))?,
             sent: Sent::default(),
             sub_step_s,
-            altitude_m: fleet_cfg.altitude_m,
             clearance_range_m: 4.0 * fleet_cfg.safety_margin_m.max(cell_m),
             next_tick: 1,
             sim_s: 0.0,
@@ -788,7 +786,6 @@ impl AgentNode {
             &self.agent,
             &self.metrics,
             covered,
-            self.altitude_m,
             self.flight_state(),
             Some(done),
         );
@@ -825,7 +822,6 @@ impl AgentNode {
             &self.agent,
             &self.metrics,
             covered,
-            self.altitude_m,
             self.flight_state(),
             None,
         );
@@ -988,10 +984,11 @@ impl AgentNode {
                 self.sent.last_report_seq = Some(s);
             }
             let u = self.agent.uav();
-            let clearance = self
-                .world
-                .at(now)
-                .clearance_m(u.position, self.clearance_range_m);
+            let clearance = self.world.at(now).clearance_at(
+                u.position,
+                Some(u.altitude_m),
+                self.clearance_range_m,
+            );
             self.metrics.sample(
                 u.position,
                 u.heading_rad,
@@ -1018,7 +1015,6 @@ impl AgentNode {
             &self.agent,
             &self.metrics,
             Vec::new(),
-            self.altitude_m,
             self.flight_state(),
             Some(done),
         );

@@ -46,6 +46,14 @@ pub struct FlightParams {
     pub max_accel_mps2: f64,
     /// Longest integration step, seconds: longer `dt` are split; 0.02 by default.
     pub max_step_s: f64,
+    /// Climb and descent rate toward [`UavState::target_altitude_m`], m/s; 3.0 by
+    /// default.
+    #[serde(default = "default_climb_rate")]
+    pub climb_rate_mps: f64,
+}
+
+fn default_climb_rate() -> f64 {
+    3.0
 }
 
 impl Default for FlightParams {
@@ -60,6 +68,7 @@ impl Default for FlightParams {
             turn_window_m: 1.0,
             max_accel_mps2: 3.0,
             max_step_s: 0.02,
+            climb_rate_mps: default_climb_rate(),
         }
     }
 }
@@ -74,7 +83,8 @@ impl FlightParams {
         non_negative("battery_capacity_j", self.battery_capacity_j)?;
         positive("turn_window_m", self.turn_window_m)?;
         positive("max_accel_mps2", self.max_accel_mps2)?;
-        positive("max_step_s", self.max_step_s)
+        positive("max_step_s", self.max_step_s)?;
+        positive("climb_rate_mps", self.climb_rate_mps)
     }
 
     /// The largest heading rate, rad/s, at cruise speed: `v / R_min` (also the yaw rate
@@ -109,6 +119,12 @@ pub struct UavState {
     pub progress_m: f64,
     /// Simulated time, seconds.
     pub time_s: f64,
+    /// Altitude above the ground, metres.
+    #[serde(default)]
+    pub altitude_m: f64,
+    /// The altitude it climbs or descends to at `climb_rate_mps`, metres.
+    #[serde(default)]
+    pub target_altitude_m: f64,
     /// Heading at the start of the current turn window, radians (unwrapped).
     turn_ref_heading: f64,
     /// Heading, unwrapped, radians.
@@ -131,6 +147,8 @@ impl UavState {
             energy_j: 0.0,
             progress_m: 0.0,
             time_s: 0.0,
+            altitude_m: 0.0,
+            target_altitude_m: 0.0,
             turn_ref_heading: heading_rad,
             unwrapped_heading: heading_rad,
             turn_window_flown_m: 0.0,
@@ -203,8 +221,25 @@ pub fn step(
             }
             _ => hover(params, state, h),
         }
+        climb(params, state, h);
     }
     outcome
+}
+
+/// Moves the altitude toward the target at the climb rate; a climb costs its
+/// potential energy ([`EnergyModel::climb_j`]), a descent recovers nothing.
+fn climb(params: &FlightParams, state: &mut UavState, h: f64) {
+    let gap = state.target_altitude_m - state.altitude_m;
+    if gap == 0.0 {
+        return;
+    }
+    let dz = gap.clamp(-params.climb_rate_mps * h, params.climb_rate_mps * h);
+    state.altitude_m = if dz == gap {
+        state.target_altitude_m
+    } else {
+        state.altitude_m + dz
+    };
+    draw(state, params.energy.climb_j(dz));
 }
 
 fn hover(params: &FlightParams, state: &mut UavState, h: f64) {

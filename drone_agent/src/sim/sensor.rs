@@ -212,6 +212,15 @@ impl WorldInstant<'_> {
     /// searched up to `max_m` (returns `max_m` when nothing is nearer). For checks
     /// in tests and reports, O((max_m / cell)^2).
     pub fn clearance_m(&self, p: Point, max_m: f64) -> f64 {
+        self.clearance_at(p, None, max_m)
+    }
+
+    /// [`WorldInstant::clearance_m`] of a UAV flying `altitude_m` above the ground:
+    /// a machine of known height below it is that much farther (the distance to its
+    /// top), and is touched only from below its top. Static obstacles and machines of
+    /// unknown height count as taller than any altitude. `None`: at any altitude,
+    /// in the plane.
+    pub fn clearance_at(&self, p: Point, altitude_m: Option<f64>, max_m: f64) -> f64 {
         let g = self.world.grid();
         let s = g.cell_size();
         let x0 = (((p.x - max_m) / s).floor() as i64).max(0);
@@ -222,13 +231,21 @@ impl WorldInstant<'_> {
         for y in y0..=y1 {
             for x in x0..=x1 {
                 let i = (y * g.width() as i64 + x) as usize;
-                if !self.is_obstacle(i) {
-                    continue;
-                }
+                let above_m = match self.truth(i) {
+                    CellTruth::Free => continue,
+                    CellTruth::Static => 0.0,
+                    CellTruth::Moving(k) => {
+                        let top = self.world.field.equipment[k as usize].height_m;
+                        match (altitude_m, top) {
+                            (Some(a), Some(h)) => (a - h).max(0.0),
+                            _ => 0.0,
+                        }
+                    }
+                };
                 let (lx, ly) = (x as f64 * s, y as f64 * s);
                 let dx = (lx - p.x).max(0.0).max(p.x - lx - s);
                 let dy = (ly - p.y).max(0.0).max(p.y - ly - s);
-                best = best.min(dx.hypot(dy));
+                best = best.min(dx.hypot(dy).hypot(above_m));
             }
         }
         best
@@ -246,6 +263,8 @@ pub struct SeenEquipment {
     pub velocity: Vector,
     /// Its whole footprint's cells (see [`WorldInstant::footprint`]).
     pub cells: Vec<Cell>,
+    /// Height of its top above the ground, metres, if the scenario gives it.
+    pub height_m: Option<f64>,
 }
 
 /// One sensor reading, compared with the agent's map.
@@ -408,6 +427,7 @@ pub fn sense(
                 position,
                 velocity,
                 cells: world.footprint(k),
+                height_m: world.world.field.equipment[k as usize].height_m,
             })
         })
         .collect();
@@ -493,6 +513,7 @@ mod tests {
             speed_mps: 2.0,
             start_s: 0.0,
             repeat: Repeat::Once,
+            height_m: None,
         });
         f.obstructions.push(Obstruction {
             name: "trailer".into(),

@@ -24,7 +24,7 @@ use crate::topic::{self, FleetId, Topic};
 
 /// Version of the wire format and message set. Bumped on every incompatible change;
 /// the codec refuses messages of another version with [`Error::VersionMismatch`].
-pub const PROTOCOL_VERSION: u16 = 6;
+pub const PROTOCOL_VERSION: u16 = 7;
 
 /// A random id that is never 0 (0 means "none yet"): a mission epoch, a hello's
 /// nonce.
@@ -182,6 +182,7 @@ impl Body {
             Body::Plan(p) => p.validate(),
             Body::FieldMap(m) => m.validate(),
             Body::Telemetry(t) => t.validate(),
+            Body::ObstacleReport(r) => r.validate(),
             Body::Clock(c) => c.validate(),
             Body::Coverage(c) => c.validate(),
             Body::MissionStatus(s) => s.summary.as_ref().map_or(Ok(()), |m| m.validate()),
@@ -642,6 +643,9 @@ pub enum ObstacleMotion {
         /// Track number, the same for every sighting of the same machine, so
         /// receivers predict one machine rather than a trail of them.
         track: u32,
+        /// Height of its top above the ground, metres, when the sensor measured it
+        /// (`None`: unknown, taken as taller than any altitude a UAV may climb to).
+        height_m: Option<f64>,
     },
 }
 
@@ -658,6 +662,46 @@ pub struct ObstacleReport {
     pub sensed_sim_s: f64,
     /// Static or moving, with velocity.
     pub motion: ObstacleMotion,
+}
+
+impl ObstacleReport {
+    /// The sensing time, a moving obstacle's position and velocity must be finite and
+    /// its height, if given, positive and finite: receivers predict from them.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |detail: String| Error::InvalidMessage {
+            what: "ObstacleReport",
+            detail,
+        };
+        if !self.sensed_sim_s.is_finite() {
+            return Err(bad(format!(
+                "sensing time {} of uav-{} is not a finite number",
+                self.sensed_sim_s, self.reporter
+            )));
+        }
+        if let ObstacleMotion::Moving {
+            velocity,
+            position,
+            height_m,
+            ..
+        } = self.motion
+        {
+            if !velocity.iter().chain(&position).all(|v| v.is_finite()) {
+                return Err(bad(format!(
+                    "moving obstacle at {position:?} with velocity {velocity:?} from uav-{} is not finite",
+                    self.reporter
+                )));
+            }
+            if let Some(h) = height_m
+                && !(h.is_finite() && h > 0.0)
+            {
+                return Err(bad(format!(
+                    "moving obstacle height {h} from uav-{} is not a positive number",
+                    self.reporter
+                )));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Names one message: its sender and sequence number.
@@ -1259,6 +1303,35 @@ pub(crate) mod tests {
         );
         for (f, x) in [(0.0, 3.0), (f64::NAN, 3.0), (-1.0, 3.0), (20.0, f64::NAN)] {
             assert!(Body::Clock(clock(f, x)).validate().is_err(), "{f} {x}");
+        }
+    }
+
+    #[test]
+    fn a_moving_obstacle_from_the_bus_must_be_finite_and_of_positive_height() {
+        let report = |velocity: f64, height_m: Option<f64>| {
+            Body::ObstacleReport(ObstacleReport {
+                reporter: 1,
+                added: Region::from_cells([[3, 4]]),
+                cleared: Region::new(),
+                sensed_sim_s: 2.0,
+                motion: ObstacleMotion::Moving {
+                    velocity: [velocity, 0.0],
+                    position: [3.5, 4.5],
+                    track: 0,
+                    height_m,
+                },
+            })
+        };
+        assert!(report(1.0, Some(3.5)).validate().is_ok());
+        assert!(report(1.0, None).validate().is_ok(), "height unknown");
+        for (v, h) in [
+            (f64::NAN, None),
+            (f64::INFINITY, Some(3.5)),
+            (1.0, Some(0.0)),
+            (1.0, Some(-2.0)),
+            (1.0, Some(f64::NAN)),
+        ] {
+            assert!(report(v, h).validate().is_err(), "{v} {h:?}");
         }
     }
 
