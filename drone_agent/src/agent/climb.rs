@@ -101,8 +101,11 @@ impl Agent {
     }
 
     /// Climbs when a machine is predicted within its radius of the UAV, along what it
-    /// flies (or where it holds), sooner than the climb to clear it takes plus the
-    /// reaction time: nothing on the level can then avoid it.
+    /// flies (or where it holds), sooner than twice the climb to clear it plus the
+    /// reaction time: nothing on the level can then avoid it. Twice, because the
+    /// radius is reached before the footprint, and a UAV only half way up when the
+    /// machine arrives keeps less than the margin from its top (docs/BENCHMARKS.md
+    /// has the sweeps at once and twice).
     fn check_imminent(&mut self, out: &mut Vec<AgentOutput>) {
         if !self.may_climb() {
             return;
@@ -120,7 +123,8 @@ impl Agent {
             return;
         };
         let rate = self.config.flight.climb_rate_mps;
-        let horizon = (top - self.uav.altitude_m).max(0.0) / rate + self.config.reaction_time_s;
+        let horizon =
+            2.0 * (top - self.uav.altitude_m).max(0.0) / rate + self.config.reaction_time_s;
         let flying = matches!(self.state, AgentState::Flying | AgentState::Replanning);
         let track = match self.plan.as_ref() {
             Some(p) if flying => self.fly_ahead(&p.trajectory, &self.uav, horizon),
