@@ -134,26 +134,24 @@ impl Agent {
                 progress_m: self.uav.progress_m,
             }],
         };
-        let cell = self.known.cell_size();
+        // Every sample up to the horizon; a UAV holding (or arrived) stays where it is.
         let step = 0.5 * self.config.idstar.separation.step_s;
-        // A holding UAV stays where it is over the whole horizon.
-        let at = |k: usize| {
-            track
-                .get(k)
-                .or(track.last())
-                .map_or(self.uav.position, |tp| tp.position)
-        };
         let n = (horizon / step).ceil() as usize;
+        let timed: Vec<TimedPoint> = (0..=n)
+            .map(|k| {
+                let tp = track.get(k).or(track.last());
+                TimedPoint {
+                    tau_s: (k as f64 * step).min(horizon),
+                    position: tp.map_or(self.uav.position, |tp| tp.position),
+                    progress_m: tp.map_or(self.uav.progress_m, |tp| tp.progress_m),
+                }
+            })
+            .collect();
         let conflict: Vec<ObstacleSource> = machines
             .iter()
             .filter(|m| {
-                let d0 = escape::predicted_distance(m, cell, self.uav.position, self.time_s);
-                // Leaving a radius is allowed: only coming closer inside it counts.
-                let limit = m.radius_m.min(d0 - 1e-6);
-                (0..=n).any(|k| {
-                    let tau = (k as f64 * step).min(horizon);
-                    escape::predicted_distance(m, cell, at(k), self.time_s + tau) < limit
-                })
+                self.first_conflict(&timed, std::slice::from_ref(*m), true)
+                    .is_some()
             })
             .map(|m| m.source.clone())
             .collect();
